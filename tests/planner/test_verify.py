@@ -12,6 +12,7 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from planner.implementation import simulate
 from planner.plan import Breakpoint, Mode, Plan, VehiclePlan
 from planner.verify import VerificationReport, ViolationKind, verify
 from planner.world import World
@@ -434,3 +435,54 @@ def test_min_energy_is_the_hand_integrated_sum(
     report = verify(plan, fleet, world)
     assert report.ok, report.violations
     assert report.min_energy_j["uav1"] == pytest.approx(FULL - used, rel=1e-9, abs=1e-6)
+
+
+def test_plan_file_fixture_verifies(tiny: tuple[FleetConfig, World]) -> None:
+    """The stored plan file (the base plan through `Plan.save`, rounded to mm) verifies."""
+    fleet, world = tiny
+    plan = Plan.load(DATA / "tiny-plan.json")
+    assert plan == Plan.loads(plan_of(base_vehicles(), world).dumps())
+    report = verify(plan, fleet, world)
+    assert report.ok, report.violations
+    assert report.coverage_time_s == pytest.approx(295.0)
+
+
+times = st.lists(st.floats(0.5, 500.0), min_size=1, max_size=6).map(
+    lambda gaps: [sum(gaps[:i]) for i in range(len(gaps) + 1)]
+)
+points = st.tuples(st.floats(-500.0, 2500.0), st.floats(-500.0, 2500.0))
+hosts = st.sampled_from(["D", "ugv1", "uav2", "nowhere"])
+
+
+@st.composite
+def timelines(draw: st.DrawFn, vid: str) -> VehiclePlan:
+    ts = draw(times)
+    modes = ["move", "wait"] if vid.startswith("ugv") else ["move", "hover", "landed", "dock"]
+    bps = [
+        bp(t, draw(points), m := draw(st.sampled_from(modes)), draw(hosts) if m == "dock" else None)
+        for t in ts[:-1]
+    ]
+    energy = draw(st.floats(-10.0, 3e7))
+    return vp(vid, *bps, bp(ts[-1], draw(points), "end"), energy=energy)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    ugv=timelines("ugv1"),
+    uav1=timelines("uav1"),
+    uav2=timelines("uav2"),
+    rules=st.sampled_from([{}, STRICT_RULES]),
+    probe=st.floats(0.0, 4000.0),
+)
+def test_verify_never_raises_on_random_plans(
+    ugv: VehiclePlan, uav1: VehiclePlan, uav2: VehiclePlan, rules: dict[str, Any], probe: float
+) -> None:
+    """Any well-formed plan gets a report (and a state at any time), never an exception."""
+    fleet = tiny_fleet(**rules)
+    world = World.from_fleet(fleet)
+    plan = plan_of({"ugv1": ugv, "uav1": uav1, "uav2": uav2}, world, coverage_time_s=None)
+    report = verify(plan, fleet, world)
+    assert report.ok == (not report.violations)
+    assert K.VEHICLES in report.kinds()  # uav3 is missing from every random plan
+    state = simulate(plan, fleet, world).state_at(probe)
+    assert {v.id for v in state.vehicles} == {"ugv1", "uav1", "uav2"}
