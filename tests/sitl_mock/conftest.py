@@ -88,6 +88,23 @@ class MavClient:
                 if msg.get_type() == msg_type and where(msg):
                     return msg
 
+    async def expect_any(self, msg_types: tuple[str, ...], timeout: float = 5.0) -> Any:
+        async with asyncio.timeout(timeout):
+            while True:
+                msg = await self.inbox.get()
+                if msg.get_type() in msg_types:
+                    return msg
+
+    async def until(self, msg_type: str, timeout: float = 5.0) -> list[Any]:
+        """Every message received up to and including the next `msg_type`."""
+        seen = []
+        async with asyncio.timeout(timeout):
+            while True:
+                msg = await self.inbox.get()
+                seen.append(msg)
+                if msg.get_type() == msg_type:
+                    return seen
+
     async def collect(self, msg_type: str, n: int, timeout: float = 10.0) -> list[Any]:
         return [await self.expect(msg_type, timeout=timeout) for _ in range(n)]
 
