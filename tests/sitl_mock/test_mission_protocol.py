@@ -187,9 +187,10 @@ async def test_lossy_upload_completes_through_rerequests() -> None:
 
 async def test_rejected_uploads_fault() -> None:
     """With reject_upload = 1 every MISSION_COUNT is refused with MAV_MISSION_ERROR."""
-    async with MockFleet(
-        fleet_config(), base_port=0, faults=FaultConfig(reject_upload=1.0)
-    ) as fleet, mav_client(fleet.address("uav1")) as c:
+    async with (
+        MockFleet(fleet_config(), base_port=0, faults=FaultConfig(reject_upload=1.0)) as fleet,
+        mav_client(fleet.address("uav1")) as c,
+    ):
         c.send(M.MAVLink_mission_count_message(1, 1, 2, 0))
         assert (await c.expect("MISSION_ACK")).type == MissionAck.ERROR
 
