@@ -91,4 +91,4 @@ async def test_mavsdk_sees_the_rover_as_a_ground_rover() -> None:
         assert await system.get_system_id() == 7
         assert await system.vehicle_type() == Vehicle.ROVER
         battery = await first(TelemetryAsync(system).subscribe_battery())
-        assert 39.0 <= battery.voltage_v <= 54.6
+        assert battery.voltage_v == pytest.approx(54.6, abs=0.05)  # a full 13S Li-ion pack
