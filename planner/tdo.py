@@ -350,6 +350,38 @@ class _Model:
                     ]
                     add(z3.Implies(z3.And(d[k - 1], z3.Not(d[k])), z3.Not(z3.Or(prev_fast))))
 
+    def warm_start(self, traj: DiscreteTrajectory) -> None:
+        """Hint Z3's phases with a known trajectory (`Solver.set_initial_value`)."""
+        self.grow_to(traj.horizon + 1)
+        hint = self.solver.set_initial_value
+        s = self.sys
+        for k in range(self.built + 1):
+            kk = min(k, traj.horizon)
+            hint(self.running[k], k < traj.horizon)
+            for u in self.uavs:
+                st = traj.uav[u][kk]
+                for i, x in enumerate(self.at[u][k]):
+                    hint(x, i == st.node)
+                hint(self.b[u][k], z3.IntVal(st.level))
+                if k < self.built:
+                    act = st.action if k < traj.horizon else UavAction.STAY
+                    hint(self.fly[u][k], act is UavAction.FLY)
+                    hint(self.stay[u][k], act is UavAction.STAY)
+                    for g in self.ugvs:
+                        hint(self.dock[(u, g)][k], act is UavAction.DOCK and st.host == g)
+            for g in self.ugvs:
+                st_g = traj.ugv[g][kk]
+                for i, x in enumerate(self.atg[g][k]):
+                    hint(x, i == st_g.node)
+                hint(self.bg[g][k], z3.IntVal(st_g.level))
+                if k < self.built:
+                    hint(self.mv[g][k], k < traj.horizon and st_g.moving)
+        visited = traj.visited_sites()
+        for site, lits in self.vis.items():
+            for k, v in enumerate(lits):
+                hint(v, site in visited and visited[site] <= k)
+        del s
+
     # -- solving ---------------------------------------------------------------
 
     def check(self, horizon: int, timeout_s: float) -> str:

@@ -1,0 +1,280 @@
+"""A constructive plan in the sampled system S_d, in milliseconds.
+
+Vehicles act step by step: each UGV drives to the nearest unclaimed road
+site; each UAV flies to the nearest unclaimed site it can reach while keeping
+enough energy to reach a charging depot afterwards (the invariant that makes
+the plan feasible by construction), and recharges on a depot pad, or on a
+UGV that passes within one step, when no site is affordable. When nothing is
+left to claim, UAVs go to the nearest depot or stay docked on their UGV.
+
+The result is an execution trajectory of S_d (it is checked against T_d) and
+serves TDO as an upper bound on the horizon and as a warm start.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+
+from planner.discrete import DiscreteTrajectory, UavAction, UavStep, UgvStep, transition_errors
+from planner.errors import InfeasibleError
+from planner.sampling import SampledSystem
+
+__all__ = ["construct_discrete"]
+
+
+@dataclass(slots=True)
+class _Uav:
+    id: str
+    node: int
+    level: int
+    host: str | None = None  # UGV it is docked on
+    charging: bool = False
+    steps: list[UavStep] = field(default_factory=list)
+
+
+@dataclass(slots=True)
+class _Ugv:
+    id: str
+    node: int
+    level: int
+    steps: list[UgvStep] = field(default_factory=list)
+
+
+def _paths(system: SampledSystem, uav: str) -> tuple[list[list[tuple[int, int]]], list[list[int]]]:
+    """All-pairs (hops, energy) lexicographic shortest paths and their first hops."""
+    n = len(system.uav_nodes)
+    lv = system.uav_levels[uav]
+    neigh = system.uav_neighbours[uav]
+    cost = [[lv.class_cost[system.uav_class_of(uav, p, q)] for q in neigh[p]] for p in range(n)]
+    best: list[list[tuple[int, int]]] = []
+    first: list[list[int]] = []
+    for src in range(n):
+        dist = [(math.inf, math.inf)] * n
+        hop = [-1] * n
+        dist[src] = (0, 0)
+        heap = [(0, 0, src)]
+        while heap:
+            h, e, p = heapq.heappop(heap)
+            if (h, e) > dist[p]:
+                continue
+            for q, c in zip(neigh[p], cost[p], strict=True):
+                cand = (h + 1, e + c)
+                if cand < dist[q]:
+                    dist[q] = cand
+                    hop[q] = q if p == src else hop[p]
+                    heapq.heappush(heap, (cand[0], cand[1], q))
+        best.append(dist)  # type: ignore[arg-type]
+        first.append(hop)
+    return best, first
+
+
+def _energy_to(system: SampledSystem, uav: str, targets: set[int]) -> list[float]:
+    """Least energy (levels) from every node to any of `targets` (reverse Dijkstra)."""
+    n = len(system.uav_nodes)
+    lv = system.uav_levels[uav]
+    neigh = system.uav_neighbours[uav]
+    dist = [math.inf] * n
+    heap = []
+    for t in targets:
+        dist[t] = 0
+        heap.append((0, t))
+    heapq.heapify(heap)
+    while heap:
+        e, q = heapq.heappop(heap)
+        if e > dist[q]:
+            continue
+        for p in neigh[q]:  # neighbour relation is symmetric (distance-based)
+            c = e + lv.class_cost[system.uav_class_of(uav, p, q)]
+            if c < dist[p]:
+                dist[p] = c
+                heapq.heappush(heap, (c, p))
+    return dist
+
+
+def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
+    """A feasible trajectory of S_d, or `InfeasibleError` if the greedy rules get stuck."""
+    s = system
+    p = s.problem
+    rules = p.rules
+    k_max = p.settings.max_horizon_steps
+    charging_depots = {s.depot_node[d.id] for d in p.world.depots if d.charges_uavs}
+    depot_nodes = set(s.depot_node.values())
+    # Docking on a UGV is used only where the rules let a moving UGV take UAVs.
+    ugv_docking = rules.ugv_max_speed_docking_mps is None and rules.ugv_max_speed_charging_mps is None
+    uavs = [_Uav(a.id, s.start_node[a.id], s.uav_levels[a.id].start) for a in p.uavs]
+    ugvs = [_Ugv(a.id, s.start_node[a.id], s.ugv_levels[a.id].start) for a in p.ugvs]
+    paths = {u.id: _paths(s, u.id) for u in uavs}
+    to_charge = {u.id: _energy_to(s, u.id, charging_depots) for u in uavs}
+    to_end = {u.id: _energy_to(s, u.id, depot_nodes) for u in uavs}
+    road_of_air = {a: g for g, a in enumerate(s.ugv_to_uav)}
+    remaining = set(s.site_node)
+
+    def mark_visited() -> None:
+        for site in list(remaining):
+            node, road = s.site_node[site], s.site_road_node.get(site)
+            if any(u.node == node for u in uavs) or (road is not None and any(g.node == road for g in ugvs)):
+                remaining.discard(site)
+
+    def ended(u: _Uav) -> bool:
+        return u.node in depot_nodes or u.host is not None
+
+    mark_visited()
+    for k in range(k_max + 1):
+        if not remaining and all(ended(u) for u in uavs):
+            for u in uavs:
+                u.steps.append(UavStep(u.node, u.level, None))
+            for g in ugvs:
+                g.steps.append(UgvStep(g.node, g.level, False))
+            traj = DiscreteTrajectory(s, k, {u.id: tuple(u.steps) for u in uavs}, {g.id: tuple(g.steps) for g in ugvs})
+            errors = transition_errors(traj)
+            if errors:
+                raise InfeasibleError(f"constructive plan left T_d: {errors[0]}")
+            return traj
+        if k == k_max:
+            break
+        claimed: set[str] = set()
+        # UGVs first: their next nodes are where UAVs may dock.
+        ugv_next: dict[str, int] = {}
+        for g in ugvs:
+            ugv_next[g.id] = _ugv_choice(s, g, remaining, claimed)
+        ugv_pay = {g.id: 0 for g in ugvs}
+        depot_load: dict[int, int] = {}
+        landing_at: dict[tuple[str, int], int] = {}
+        for u in uavs:
+            action, nxt, host = _uav_choice(
+                s, u, remaining, claimed, paths[u.id], to_charge[u.id], to_end[u.id],
+                charging_depots, depot_nodes, ugvs if ugv_docking else [], ugv_next, road_of_air,
+            )
+            lv = s.uav_levels[u.id]
+            if action is UavAction.FLY:
+                new_level = u.level - lv.class_cost[s.uav_class_of(u.id, u.node, nxt)]
+            elif action is UavAction.DOCK:
+                new_level = lv.charged(u.level)
+                ugv_pay[host] += s.ugv_levels[host].pay_per_charge  # type: ignore[index]
+            elif u.node in charging_depots:
+                new_level = lv.charged(u.level)
+                depot_load[u.node] = depot_load.get(u.node, 0) + 1
+            elif u.node in depot_nodes:
+                new_level = u.level
+            else:
+                new_level = u.level - lv.landed_cost
+            if new_level < lv.reserve:
+                raise InfeasibleError(f"{u.id} cannot keep its reserve at step {k}")
+            u.steps.append(UavStep(u.node, u.level, action, host))
+            u.node, u.level = nxt, new_level
+            u.host = host
+            u.charging = action is not UavAction.FLY and new_level > u.steps[-1].level
+            landing_at[(u.id, k)] = nxt
+        for g in ugvs:
+            lv_g = s.ugv_levels[g.id]
+            nxt = ugv_next[g.id]
+            moving = nxt != g.node
+            cost = s.ugv_edge_cost[g.id][(g.node, nxt)] if moving else lv_g.wait_cost
+            new_level = g.level - cost - ugv_pay[g.id]
+            if new_level < lv_g.reserve:
+                raise InfeasibleError(f"{g.id} runs out of energy at step {k}")
+            g.steps.append(UgvStep(g.node, g.level, moving))
+            g.node, g.level = nxt, new_level
+        for d in p.world.depots:
+            node = s.depot_node[d.id]
+            if d.uav_pads is not None and depot_load.get(node, 0) > d.uav_pads:
+                raise InfeasibleError(f"depot {d.id} pads overbooked at step {k}")
+        mark_visited()
+    raise InfeasibleError(f"the constructive rules did not finish within {k_max} steps")
+
+
+def _far_from_charging(s: SampledSystem, site: str) -> float:
+    nodes = [s.depot_node[d.id] for d in s.problem.world.depots if d.charges_uavs]
+    if not nodes:
+        return 0.0
+    return float(min(s.uav_dist[s.site_node[site], n] for n in nodes))
+
+
+def _ugv_choice(s: SampledSystem, g: _Ugv, remaining: set[str], claimed: set[str]) -> int:
+    """The next road node toward the nearest unclaimed road site (by road distance)."""
+    # Prefer road sites far from the UAVs' charging depots: UAVs reach the others cheaply.
+    targets = [
+        (float(s.ugv_road_dist[g.node, s.site_road_node[site]]) - _far_from_charging(s, site), site)
+        for site in remaining
+        if site in s.site_road_node and site not in claimed
+    ]
+    if not targets:
+        return g.node
+    _, site = min(targets)
+    claimed.add(site)
+    goal = s.site_road_node[site]
+    neigh = s.ugv_neighbours[g.id][g.node]
+    if goal in neigh:
+        return goal
+    return min(neigh, key=lambda q: s.ugv_road_dist[q, goal]) if neigh else g.node
+
+
+def _uav_choice(
+    s: SampledSystem,
+    u: _Uav,
+    remaining: set[str],
+    claimed: set[str],
+    paths: tuple[list[list[tuple[int, int]]], list[list[int]]],
+    to_charge: list[float],
+    to_end: list[float],
+    charging_depots: set[int],
+    depot_nodes: set[int],
+    ugvs: list[_Ugv],
+    ugv_next: dict[str, int],
+    road_of_air: dict[int, int],
+) -> tuple[UavAction, int, str | None]:
+    lv = s.uav_levels[u.id]
+    dist, first = paths
+    spare = u.level - lv.reserve
+    # Keep charging until the battery is full (the charging table stops gaining).
+    if u.charging and lv.charged(u.level) > u.level:
+        if u.host is not None:
+            return UavAction.DOCK, s.ugv_to_uav[ugv_next[u.host]], u.host
+        if u.node in charging_depots:
+            return UavAction.STAY, u.node, None
+    # The nearest affordable unclaimed site.
+    best: tuple[tuple[float, float], str] | None = None
+    for site in remaining:
+        if site in claimed:
+            continue
+        node = s.site_node[site]
+        if node == u.node:
+            continue
+        hops, energy = dist[u.node][node]
+        if energy + to_charge[node] <= spare:
+            key = (hops, float(s.uav_dist[u.node, node]))
+            if best is None or key < best[0]:
+                best = (key, site)
+    if best is not None:
+        site = best[1]
+        claimed.add(site)
+        return UavAction.FLY, first[u.node][s.site_node[site]], None
+    if not remaining or all(site in claimed for site in remaining):
+        # Nothing left to claim: end on a depot or stay on the UGV.
+        if u.host is not None:
+            return UavAction.DOCK, s.ugv_to_uav[ugv_next[u.host]], u.host
+        if u.node in depot_nodes:
+            return UavAction.STAY, u.node, None
+        goal = min(depot_nodes, key=lambda d: (dist[u.node][d], d))
+        return UavAction.FLY, first[u.node][goal], None
+    # Recharge: a UGV arriving within one step with a free pad, else a charging depot.
+    if lv.charged(u.level) > u.level:
+        if u.node in charging_depots:
+            return UavAction.STAY, u.node, None
+        for g in ugvs:
+            target = s.ugv_to_uav[ugv_next[g.id]]
+            pads = s.problem.agent(g.id).ugv.pads  # type: ignore[union-attr]
+            if pads == 0:
+                continue
+            if target == u.node and u.host == g.id:
+                return UavAction.DOCK, target, g.id
+            if target in s.uav_neighbours[u.id][u.node]:
+                cost = lv.class_cost[s.uav_class_of(u.id, u.node, target)]
+                if cost + to_charge[target] <= spare:
+                    return UavAction.FLY, target, None
+    goal = min(charging_depots, key=lambda d: (dist[u.node][d], d)) if charging_depots else None
+    if goal is None or goal == u.node:
+        return UavAction.STAY, u.node, None
+    return UavAction.FLY, first[u.node][goal], None
