@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import z3
@@ -47,6 +48,47 @@ from planner.errors import InfeasibleError, SolverTimeout
 from planner.sampling import SampledSystem
 
 __all__ = ["TdoCheck", "TdoResult", "solve_tdo"]
+
+
+# The z3 Python wrappers coerce and sort-check every argument; building the
+# model through the C API directly is several times faster for these large
+# clause sets. Every argument here is already a Boolean expression.
+_CTX = z3.main_ctx()
+
+
+def _arr(args: Sequence[z3.BoolRef]) -> object:
+    arr = (z3.Ast * len(args))()
+    for i, a in enumerate(args):
+        arr[i] = a.as_ast()
+    return arr
+
+
+def _or(*args: z3.BoolRef | Sequence[z3.BoolRef]) -> z3.BoolRef:
+    flat = _flatten(args)
+    if not flat:
+        return z3.BoolVal(False)
+    return z3.BoolRef(z3.Z3_mk_or(_CTX.ref(), len(flat), _arr(flat)), _CTX)
+
+
+def _and(*args: z3.BoolRef | Sequence[z3.BoolRef]) -> z3.BoolRef:
+    flat = _flatten(args)
+    if not flat:
+        return z3.BoolVal(True)
+    return z3.BoolRef(z3.Z3_mk_and(_CTX.ref(), len(flat), _arr(flat)), _CTX)
+
+
+def _implies(a: z3.BoolRef, b: z3.BoolRef) -> z3.BoolRef:
+    return z3.BoolRef(z3.Z3_mk_implies(_CTX.ref(), a.as_ast(), b.as_ast()), _CTX)
+
+
+def _not(a: z3.BoolRef) -> z3.BoolRef:
+    return z3.BoolRef(z3.Z3_mk_not(_CTX.ref(), a.as_ast()), _CTX)
+
+
+def _flatten(args: tuple[object, ...]) -> list[z3.BoolRef]:
+    if len(args) == 1 and isinstance(args[0], (list, tuple)):
+        return list(args[0])
+    return list(args)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,21 +164,21 @@ class _Model:
             add(bg >= lv_g.reserve, bg <= lv_g.levels)
         self.running.append(z3.Bool(f"running_{k}"))
         if k > 0:
-            add(z3.Implies(self.running[k], self.running[k - 1]))
+            add(_implies(self.running[k], self.running[k - 1]))
         for site in self.vis:
             v = z3.Bool(f"vis_{site}_{k}")
             here = self._at_site(site, k)
             prev = self.vis[site][k - 1] if k > 0 else z3.BoolVal(False)
             self.vis[site].append(v)
-            add(z3.Implies(v, z3.Or(prev, here)))
+            add(_implies(v, _or(prev, here)))
         self.built = k
 
     def _stop_rule(self, k: int) -> None:
         """Where the plan stops (running_{k-1} and not running_k), every UAV has ended and
         every site has been visited."""
-        stop = z3.Not(self.running[k]) if k == 0 else z3.And(self.running[k - 1], z3.Not(self.running[k]))
+        stop = _not(self.running[k]) if k == 0 else _and(self.running[k - 1], _not(self.running[k]))
         done = [self._ended(u, k) for u in self.uavs] + [self.vis[s][k] for s in self.vis]
-        self.solver.add(z3.Implies(stop, z3.And(done)))
+        self.solver.add(_implies(stop, _and(done)))
 
     def _at_site(self, site: str, k: int) -> z3.BoolRef:
         node = self.sys.site_node[site]
@@ -144,7 +186,7 @@ class _Model:
         road = self.sys.site_road_node.get(site)
         if road is not None:
             lits += [self.atg[g][k][road] for g in self.ugvs]
-        return z3.Or(lits) if lits else z3.BoolVal(False)
+        return _or(lits) if lits else z3.BoolVal(False)
 
     def _ended(self, u: str, k: int) -> z3.BoolRef:
         """A UAV ends landed at a depot or on a UGV."""
@@ -153,9 +195,9 @@ class _Model:
             if k > 0:
                 opts.append(self.dock[(u, g)][k - 1])
             opts.append(
-                z3.Or([z3.And(self.at[u][k][self.sys.ugv_to_uav[p]], self.atg[g][k][p]) for p in range(self.n_road)])
+                _or([_and(self.at[u][k][self.sys.ugv_to_uav[p]], self.atg[g][k][p]) for p in range(self.n_road)])
             )
-        return z3.Or(opts)
+        return _or(opts)
 
     def _initial(self) -> None:
         add = self.solver.add
@@ -220,7 +262,7 @@ class _Model:
         for d in s.problem.world.depots:
             if d.uav_pads is not None:
                 node = s.depot_node[d.id]
-                add(z3.AtMost(*[z3.And(self.stay[u][k], self.at[u][k][node]) for u in self.uavs], d.uav_pads))
+                add(z3.AtMost(*[_and(self.stay[u][k], self.at[u][k][node]) for u in self.uavs], d.uav_pads))
         if rules.single_pad_operations:
             self._one_at_a_time(k)
         if rules.ugv_max_speed_docking_mps is not None:
@@ -233,54 +275,54 @@ class _Model:
         fly, stay = self.fly[u][k], self.stay[u][k]
         docks = [self.dock[(u, g)][k] for g in self.ugvs]
         add(z3.PbEq([(fly, 1), (stay, 1)] + [(d, 1) for d in docks], 1))
-        add(z3.Implies(z3.Not(run), stay))
+        add(_implies(_not(run), stay))
         b0, b1 = self.b[u][k], self.b[u][k + 1]
-        add(z3.Implies(z3.Not(run), b1 == b0))
+        add(_implies(_not(run), b1 == b0))
         here, nxt = self.at[u][k], self.at[u][k + 1]
         # Flight classes, order-encoded: le[j] means "distance class <= j".
         classes = len(lv.class_radius_m)
         le = [z3.Bool(f"le_{u}_{k}_{j}") for j in range(classes - 1)] + [z3.BoolVal(True)]
         for j in range(classes - 2):
-            add(z3.Implies(le[j], le[j + 1]))
+            add(_implies(le[j], le[j + 1]))
         for p in range(self.n_air):
             neigh = s.uav_neighbours[u][p]
             for j in range(classes):
                 r = lv.class_radius_m[j]
                 within = [q for q in neigh if s.uav_dist[p, q] <= r + 1e-6]
                 guard = [fly, here[p]] + ([le[j]] if j < classes - 1 else [])
-                add(z3.Implies(z3.And(guard), z3.Or([nxt[q] for q in within]) if within else z3.BoolVal(False)))
-            add(z3.Implies(z3.And(stay, here[p]), nxt[p]))
-        add(z3.Implies(z3.And(run, fly), b1 <= b0 - lv.class_cost[0]))
+                add(_implies(_and(guard), _or([nxt[q] for q in within]) if within else z3.BoolVal(False)))
+            add(_implies(_and(stay, here[p]), nxt[p]))
+        add(_implies(_and(run, fly), b1 <= b0 - lv.class_cost[0]))
         for j in range(1, classes):
-            add(z3.Implies(z3.And(run, fly, z3.Not(le[j - 1])), b1 <= b0 - lv.class_cost[j]))
+            add(_implies(_and(run, fly, _not(le[j - 1])), b1 <= b0 - lv.class_cost[j]))
         # Staying: charge on a charging depot's pad, sit on another depot, else landed/hover.
-        at_depot = z3.Or([here[d] for d in self.depot_nodes]) if self.depot_nodes else z3.BoolVal(False)
+        at_depot = _or([here[d] for d in self.depot_nodes]) if self.depot_nodes else z3.BoolVal(False)
         for d in self.depot_nodes:
             if d in self.charging_depots:
-                self._charge(z3.And(run, stay, here[d]), b0, b1, lv)
+                self._charge(_and(run, stay, here[d]), b0, b1, lv)
             else:
-                add(z3.Implies(z3.And(run, stay, here[d]), b1 <= b0))
-        add(z3.Implies(z3.And(run, stay, z3.Not(at_depot)), b1 <= b0 - lv.landed_cost))
+                add(_implies(_and(run, stay, here[d]), b1 <= b0))
+        add(_implies(_and(run, stay, _not(at_depot)), b1 <= b0 - lv.landed_cost))
         # Docked on UGV g: with it at both ends of the step; charges unless the UGV is too fast.
         for g, dock in zip(self.ugvs, docks, strict=True):
             for p in range(self.n_road):
                 a = s.ugv_to_uav[p]
-                add(z3.Implies(z3.And(dock, self.atg[g][k][p]), here[a]))
-                add(z3.Implies(z3.And(dock, self.atg[g][k + 1][p]), nxt[a]))
-            self._charge(z3.And(run, dock, z3.Not(self.nocharge[g][k])), b0, b1, lv)
-            add(z3.Implies(z3.And(run, dock, self.nocharge[g][k]), b1 <= b0))
+                add(_implies(_and(dock, self.atg[g][k][p]), here[a]))
+                add(_implies(_and(dock, self.atg[g][k + 1][p]), nxt[a]))
+            self._charge(_and(run, dock, _not(self.nocharge[g][k])), b0, b1, lv)
+            add(_implies(_and(run, dock, self.nocharge[g][k]), b1 <= b0))
 
     def _charge(self, guard: z3.BoolRef, b0: z3.ArithRef, b1: z3.ArithRef, lv: object) -> None:
         """b1 <= table[b0], the exact floor of one charging step (Eq. aircharge)."""
         table = lv.charge_table  # type: ignore[attr-defined]
         gain = lv.charge_gain  # type: ignore[attr-defined]
         add = self.solver.add
-        add(z3.Implies(guard, b1 <= b0 + gain))
+        add(_implies(guard, b1 <= b0 + gain))
         n = len(table) - 1
         tail = next((b for b in range(n + 1) if table[b] < b + gain), n + 1)
         for b in range(tail, n + 1):
             if b == n or table[b] < table[b + 1]:
-                add(z3.Implies(z3.And(guard, b0 <= b), b1 <= table[b]))
+                add(_implies(_and(guard, b0 <= b), b1 <= table[b]))
 
     def _ugv_step(self, g: str, k: int, run: z3.BoolRef) -> None:
         add = self.solver.add
@@ -289,9 +331,9 @@ class _Model:
         mv = self.mv[g][k]
         here, nxt = self.atg[g][k], self.atg[g][k + 1]
         b0, b1 = self.bg[g][k], self.bg[g][k + 1]
-        add(z3.Implies(z3.Not(run), z3.And(z3.Not(mv), b1 == b0)))
+        add(_implies(_not(run), _and(_not(mv), b1 == b0)))
         charging = [
-            z3.If(z3.And(self.dock[(u, g)][k], z3.Not(self.nocharge[g][k])), lv.pay_per_charge, 0)
+            z3.If(_and(self.dock[(u, g)][k], _not(self.nocharge[g][k])), lv.pay_per_charge, 0)
             for u in self.uavs
         ]
         pay = z3.Sum(charging) if charging else z3.IntVal(0)
@@ -299,16 +341,16 @@ class _Model:
         fast_edges = []
         for p in range(self.n_road):
             neigh = s.ugv_neighbours[g][p]
-            add(z3.Implies(z3.And(mv, here[p]), z3.Or([nxt[q] for q in neigh]) if neigh else z3.BoolVal(False)))
-            add(z3.Implies(z3.And(z3.Not(mv), here[p]), nxt[p]))
+            add(_implies(_and(mv, here[p]), _or([nxt[q] for q in neigh]) if neigh else z3.BoolVal(False)))
+            add(_implies(_and(_not(mv), here[p]), nxt[p]))
             for q in neigh:
                 cost = s.ugv_edge_cost[g][(p, q)]
-                add(z3.Implies(z3.And(run, mv, here[p], nxt[q]), b1 <= b0 - cost - pay))
+                add(_implies(_and(run, mv, here[p], nxt[q]), b1 <= b0 - cost - pay))
                 if limit is not None and s.ugv_road_dist[p, q] / s.step_s > limit:
-                    fast_edges.append(z3.And(mv, here[p], nxt[q]))
-        add(z3.Implies(z3.And(run, z3.Not(mv)), b1 <= b0 - lv.wait_cost - pay))
+                    fast_edges.append(_and(mv, here[p], nxt[q]))
+        add(_implies(_and(run, _not(mv)), b1 <= b0 - lv.wait_cost - pay))
         # A UGV too fast to charge does not charge; otherwise it may.
-        add(self.nocharge[g][k] == (z3.Or(fast_edges) if fast_edges else z3.BoolVal(False)))
+        add(self.nocharge[g][k] == (_or(fast_edges) if fast_edges else z3.BoolVal(False)))
 
     def _one_at_a_time(self, k: int) -> None:
         """One UAV lands on (takes off from) a host at a time: at most one per boundary."""
@@ -316,12 +358,12 @@ class _Model:
             return
         add = self.solver.add
         for g in self.ugvs:
-            lands = [z3.And(self.dock[(u, g)][k], z3.Not(self.dock[(u, g)][k - 1])) for u in self.uavs]
-            offs = [z3.And(self.dock[(u, g)][k - 1], z3.Not(self.dock[(u, g)][k])) for u in self.uavs]
+            lands = [_and(self.dock[(u, g)][k], _not(self.dock[(u, g)][k - 1])) for u in self.uavs]
+            offs = [_and(self.dock[(u, g)][k - 1], _not(self.dock[(u, g)][k])) for u in self.uavs]
             add(z3.AtMost(*lands, 1), z3.AtMost(*offs, 1))
         for d in self.depot_nodes:
-            lands = [z3.And(self.stay[u][k], self.at[u][k][d], self.fly[u][k - 1]) for u in self.uavs]
-            offs = [z3.And(self.stay[u][k - 1], self.at[u][k - 1][d], self.fly[u][k]) for u in self.uavs]
+            lands = [_and(self.stay[u][k], self.at[u][k][d], self.fly[u][k - 1]) for u in self.uavs]
+            offs = [_and(self.stay[u][k - 1], self.at[u][k - 1][d], self.fly[u][k]) for u in self.uavs]
             add(z3.AtMost(*lands, 1), z3.AtMost(*offs, 1))
 
     def _slow_while_docking(self, k: int, limit: float) -> None:
@@ -333,22 +375,22 @@ class _Model:
             for p in range(self.n_road):
                 for q in s.ugv_neighbours[g][p]:
                     if s.ugv_road_dist[p, q] / s.step_s > limit:
-                        fast.append(z3.And(self.mv[g][k], self.atg[g][k][p], self.atg[g][k + 1][q]))
+                        fast.append(_and(self.mv[g][k], self.atg[g][k][p], self.atg[g][k + 1][q]))
             if not fast:
                 continue
-            slow = z3.Not(z3.Or(fast))
+            slow = _not(_or(fast))
             for u in self.uavs:
                 d = self.dock[(u, g)]
-                landing = d[k] if k == 0 else z3.And(d[k], z3.Not(d[k - 1]))
-                add(z3.Implies(landing, slow))
+                landing = d[k] if k == 0 else _and(d[k], _not(d[k - 1]))
+                add(_implies(landing, slow))
                 if k > 0:
                     prev_fast = [
-                        z3.And(self.mv[g][k - 1], self.atg[g][k - 1][p], self.atg[g][k][q])
+                        _and(self.mv[g][k - 1], self.atg[g][k - 1][p], self.atg[g][k][q])
                         for p in range(self.n_road)
                         for q in s.ugv_neighbours[g][p]
                         if s.ugv_road_dist[p, q] / s.step_s > limit
                     ]
-                    add(z3.Implies(z3.And(d[k - 1], z3.Not(d[k])), z3.Not(z3.Or(prev_fast))))
+                    add(_implies(_and(d[k - 1], _not(d[k])), _not(_or(prev_fast))))
 
     def warm_start(self, traj: DiscreteTrajectory) -> None:
         """Hint Z3's phases with a known trajectory (`Solver.set_initial_value`)."""
@@ -387,7 +429,7 @@ class _Model:
     def check(self, horizon: int, timeout_s: float) -> str:
         self.grow_to(horizon)
         self.solver.set("timeout", max(1, int(timeout_s * 1000)))
-        return str(self.solver.check(z3.Not(self.running[horizon])))
+        return str(self.solver.check(_not(self.running[horizon])))
 
     def decode(self) -> DiscreteTrajectory:
         m = self.solver.model()
@@ -431,6 +473,40 @@ class _Model:
         return DiscreteTrajectory(system=s, horizon=stop, uav=uav, ugv=ugv)
 
 
+def _neighbourhoods(
+    model: _Model, best: DiscreteTrajectory, deadline: float, checks: list[TdoCheck]
+) -> DiscreteTrajectory | None:
+    """Large-neighbourhood search: keep some vehicles on the incumbent, let Z3 re-plan the rest.
+
+    Each neighbourhood fixes the positions of the vehicles outside it (as
+    assumptions, so the model is shared) and asks for one step less. Smaller
+    neighbourhoods are tried first; the first improvement is returned.
+    """
+    target = best.horizon - 1
+    vehicles = [*model.ugvs, *model.uavs]
+    free_sets = [[v] for v in vehicles] + [
+        [a, b] for i, a in enumerate(vehicles) for b in vehicles[i + 1 :]
+    ]
+    for free in free_sets:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return None
+        fixed: list[z3.BoolRef] = []
+        for u in model.uavs:
+            if u not in free:
+                fixed += [model.at[u][k][best.uav[u][k].node] for k in range(target + 1)]
+        for g in model.ugvs:
+            if g not in free:
+                fixed += [model.atg[g][k][best.ugv[g][k].node] for k in range(target + 1)]
+        model.solver.set("timeout", max(1, int(min(left, 1.5 * len(free)) * 1000)))
+        t0 = time.monotonic()
+        r = str(model.solver.check(_not(model.running[target]), *fixed))
+        checks.append(TdoCheck(target, f"{r} (free {'+'.join(free)})", time.monotonic() - t0))
+        if r == "sat":
+            return model.decode()
+    return None
+
+
 def lower_bound(system: SampledSystem) -> int:
     """Steps no plan can beat: each vehicle stands on at most one new site per step."""
     p = system.problem
@@ -449,17 +525,22 @@ def solve_tdo(
     system: SampledSystem,
     deadline: float,
     *,
+    warm: DiscreteTrajectory | None = None,
     max_horizon: int | None = None,
     seed: int = 0,
 ) -> TdoResult:
     """The smallest-horizon plan Z3 finds before `deadline` (a `time.monotonic()` instant).
 
-    Raises `InfeasibleError` if Z3 proves there is no plan within `max_horizon`
-    steps, and `SolverTimeout` if the deadline passes before any plan is found.
+    With a `warm` trajectory (a known plan of S_d) the search starts below its
+    horizon and Z3's phases are initialised from it. Raises `InfeasibleError`
+    if Z3 proves there is no plan within `max_horizon` steps, and
+    `SolverTimeout` if the deadline passes before any plan is found.
     """
     k_max = max_horizon or system.problem.settings.max_horizon_steps
     model = _Model(system, seed=seed)
     checks: list[TdoCheck] = []
+    if warm is not None:
+        model.warm_start(warm)
 
     def run(k: int, share: float) -> str:
         left = deadline - time.monotonic()
@@ -474,6 +555,8 @@ def solve_tdo(
     lowest_open = k  # every horizon below this is proven infeasible
     best: DiscreteTrajectory | None = None
     saw_unknown = False
+    if warm is not None:
+        best = warm
     while best is None:
         r = run(k, 0.25)
         if r == "sat":
@@ -494,7 +577,12 @@ def solve_tdo(
         raise InfeasibleError(f"no plan of at most {k_max} steps exists in the sampled system")
 
     proven = False
-    while best.horizon > lowest_open:
+    while best.horizon > lowest_open and time.monotonic() < deadline:
+        # Neighbourhoods of the incumbent first (fast), then the whole team.
+        improved = _neighbourhoods(model, best, deadline, checks)
+        if improved is not None:
+            best = improved
+            continue
         r = run(best.horizon - 1, 1.0)
         if r == "sat":
             best = model.decode()

@@ -1,0 +1,116 @@
+"""The `Solver` protocol of Algorithm 1 and the team-level solver (TDO).
+
+A solver gets the problem, a `Budget` (a deadline, never a global timer) and
+the incumbent plan, and returns a plan that passed the continuous-model check
+(`planner.verify`), or raises a `PlanningError` that says why not.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from planner.build import trajectory_to_plan
+from planner.discrete import DiscreteTrajectory
+from planner.errors import InfeasibleError, PlanningError, VerificationFailed
+from planner.greedy import construct_discrete
+from planner.plan import Plan
+from planner.problem import PlanningProblem
+from planner.sampling import build_sampled_system
+from planner.tdo import solve_tdo
+from planner.verify import VerificationReport, verify
+
+__all__ = ["Budget", "Solver", "SolverResult", "TdoSolver", "verified"]
+
+
+@dataclass(frozen=True, slots=True)
+class Budget:
+    """A compute deadline on the monotonic clock."""
+
+    deadline: float
+
+    @staticmethod
+    def seconds(s: float) -> Budget:
+        return Budget(time.monotonic() + s)
+
+    def remaining(self) -> float:
+        return max(0.0, self.deadline - time.monotonic())
+
+    def expired(self) -> bool:
+        return self.remaining() <= 0.0
+
+
+@dataclass(frozen=True)
+class SolverResult:
+    plan: Plan
+    report: VerificationReport
+    info: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def objective_s(self) -> float:
+        """f_S: the time of the final state (Definition "Objective Function")."""
+        return self.plan.mission_time_s
+
+
+class Solver(Protocol):
+    name: str
+
+    def solve(
+        self, problem: PlanningProblem, budget: Budget, incumbent: Plan | None = None
+    ) -> SolverResult: ...
+
+
+def verified(plan: Plan, problem: PlanningProblem) -> VerificationReport:
+    """The continuous-model check; raises `VerificationFailed` with every violation."""
+    report = verify(plan, problem.fleet, problem.world)
+    if not report.ok:
+        details = "; ".join(v.message for v in report.violations[:5])
+        raise VerificationFailed(f"plan failed the continuous-model check: {details}")
+    return report
+
+
+@dataclass
+class TdoSolver:
+    """Team-level discrete optimisation: Z3 on S_d, warm-started by a constructive plan."""
+
+    name: str = "tdo"
+    seed: int = 0
+
+    def solve(
+        self, problem: PlanningProblem, budget: Budget, incumbent: Plan | None = None
+    ) -> SolverResult:
+        system = build_sampled_system(problem)
+        warm: DiscreteTrajectory | None
+        try:
+            warm = construct_discrete(system)
+        except InfeasibleError:
+            warm = None
+        info: dict[str, object] = {}
+        candidates: list[DiscreteTrajectory] = []
+        try:
+            result = solve_tdo(system, budget.deadline, warm=warm, seed=self.seed)
+            candidates.append(result.trajectory)
+            info["horizon"] = result.horizon
+            info["proven_optimal"] = result.proven_optimal
+            info["checks"] = [(c.horizon, c.result, round(c.seconds, 2)) for c in result.checks]
+        except PlanningError:
+            if warm is None:
+                raise
+        if warm is not None:
+            candidates.append(warm)
+            info.setdefault("horizon", warm.horizon)
+        best: SolverResult | None = None
+        failures: list[str] = []
+        for traj in candidates:
+            plan = trajectory_to_plan(traj)
+            try:
+                report = verified(plan, problem)
+            except VerificationFailed as exc:
+                failures.append(str(exc))
+                continue
+            if best is None or plan.mission_time_s < best.plan.mission_time_s:
+                best = SolverResult(plan, report, info)
+        if best is None:
+            raise VerificationFailed("; ".join(failures))
+        return best
