@@ -1,0 +1,177 @@
+"""The `gcs-bridge` command line.
+
+    gcs-bridge plan --fleet configs/fleet.yaml --solvers tdo --budget 60 --out plan.json [--plot plan.png]
+    gcs-bridge --fleet configs/fleet.yaml        plan the mission into a timestamped records folder
+
+Exit codes: 0 done, 2 bad input (fleet file, arguments), 3 infeasible,
+4 out of compute time, 5 no plan passed the continuous-model check.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from datetime import datetime
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from planner.errors import InfeasibleError, PlanningError, SolverTimeout, VerificationFailed
+from planner.iterative import IterativeResult, UnknownSolver, iterative_plan, make_solvers
+from planner.problem import PlanningProblem
+from planner.sampling import build_sampled_system
+from planner.solvers import Budget
+from vehicle_models.fleet import FleetConfig, FleetConfigError, load_fleet
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_INPUT, EXIT_INFEASIBLE, EXIT_TIMEOUT, EXIT_UNVERIFIED = 0, 2, 3, 4, 5
+
+log = logging.getLogger("gcs_bridge")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="gcs-bridge",
+        description="Plan and command cooperative UAV/UGV teams over MAVLink.",
+    )
+    ap.add_argument("--fleet", type=Path, help="fleet file (YAML); see configs/fleet.yaml")
+    ap.add_argument("--record", type=Path, help="records folder (default: records/<timestamp>)")
+    ap.add_argument("--budget", type=float, help="compute budget in seconds (default: the fleet file's)")
+    ap.add_argument("--quiet", action="store_true", help="logs only")
+    sub = ap.add_subparsers(dest="command")
+    plan = sub.add_parser("plan", help="compute a verified plan file (uavugv-plan/1)")
+    plan.add_argument("--fleet", type=Path, required=True, help="fleet file (YAML)")
+    plan.add_argument("--solvers", default=None, help="comma-separated solver chain (default: the fleet file's)")
+    plan.add_argument("--budget", type=float, default=None, help="total compute budget, seconds")
+    plan.add_argument("--out", type=Path, required=True, help="plan file to write (JSON)")
+    plan.add_argument("--plot", type=Path, default=None, help="also draw the plan to this PNG")
+    plan.add_argument("--quiet", action="store_true", help="print only errors")
+    return ap
+
+
+def _load(path: Path | None, console: Console) -> FleetConfig | None:
+    if path is None:
+        console.print("gcs-bridge: --fleet FILE is required", style="red", highlight=False)
+        return None
+    try:
+        return load_fleet(path)
+    except FleetConfigError as exc:
+        console.print(f"gcs-bridge: {exc}", style="red", highlight=False, soft_wrap=True)
+        return None
+
+
+def _run_plan(
+    fleet: FleetConfig,
+    solvers: Sequence[str],
+    budget_s: float,
+    out: Path,
+    plot: Path | None,
+    console: Console,
+    quiet: bool,
+) -> int:
+    try:
+        chain = make_solvers(solvers)
+    except UnknownSolver as exc:
+        console.print(f"gcs-bridge: --solvers: {exc}", style="red", highlight=False)
+        return EXIT_INPUT
+    problem = PlanningProblem.from_fleet(fleet)
+    if not quiet:
+        console.print(
+            f"planning [bold]{fleet.scenario}[/]: {len(problem.sites)} task sites, "
+            f"{len(problem.uavs)} UAVs, {len(problem.ugvs)} UGVs, solvers {','.join(solvers)}, "
+            f"budget {budget_s:g} s"
+        )
+    t0 = time.monotonic()
+    try:
+        result = iterative_plan(problem, chain, Budget.seconds(budget_s))
+    except InfeasibleError as exc:
+        console.print(f"gcs-bridge: infeasible: {exc}", style="red", highlight=False)
+        return EXIT_INFEASIBLE
+    except SolverTimeout as exc:
+        console.print(f"gcs-bridge: out of time: {exc}", style="red", highlight=False)
+        return EXIT_TIMEOUT
+    except VerificationFailed as exc:
+        console.print(f"gcs-bridge: {exc}", style="red", highlight=False)
+        return EXIT_UNVERIFIED
+    except PlanningError as exc:
+        console.print(f"gcs-bridge: no plan: {exc}", style="red", highlight=False)
+        return EXIT_TIMEOUT
+    out.parent.mkdir(parents=True, exist_ok=True)
+    result.plan.save(out)
+    if plot is not None:
+        from gcs_bridge.plot import plot_plan
+
+        grid = build_sampled_system(problem).grid
+        plot.parent.mkdir(parents=True, exist_ok=True)
+        plot_plan(result.plan, problem.world, plot, report=result.report, grid=grid, fleet=fleet)
+    if not quiet:
+        _print_summary(result, fleet, console, time.monotonic() - t0)
+        console.print(f"plan written to {out}" + (f", plot to {plot}" if plot else ""))
+    return EXIT_OK
+
+
+def _print_summary(result: IterativeResult, fleet: FleetConfig, console: Console, wall: float) -> None:
+    plan = result.plan
+    coverage = plan.coverage_time_s
+    console.print(
+        f"mission time {plan.mission_time_s / 60:.1f} min, coverage time "
+        f"{'-' if coverage is None else f'{coverage / 60:.1f} min'}, compute time {result.compute_s:.1f} s"
+    )
+    solvers = Table(title="solvers", show_edge=False)
+    for col in ("solver", "objective (min)", "compute (s)", "accepted"):
+        solvers.add_column(col)
+    for r in result.records:
+        obj = "-" if r.objective_s is None else f"{r.objective_s / 60:.1f}"
+        solvers.add_row(r.name, obj, f"{r.compute_s:.1f}", "yes" if r.accepted else "no")
+    console.print(solvers)
+    energy = Table(title="minimum energy (continuous model)", show_edge=False)
+    for col in ("vehicle", "min energy (kJ)", "% of battery"):
+        energy.add_column(col)
+    for v in fleet.vehicles:
+        e = result.report.min_energy_j.get(v.id)
+        if e is not None:
+            energy.add_row(v.id, f"{e / 1000:.1f}", f"{100 * e / v.battery_j:.1f}")
+    console.print(energy)
+    del wall
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    console = Console(stderr=False)
+    err = Console(stderr=True)
+    fleet = _load(args.fleet, err)
+    if fleet is None:
+        return EXIT_INPUT
+    if args.command == "plan":
+        names = args.solvers.split(",") if args.solvers else list(fleet.planner.solvers)
+        budget = args.budget if args.budget is not None else fleet.planner.compute_budget_s
+        if budget <= 0:
+            err.print("gcs-bridge: --budget: must be > 0", style="red")
+            return EXIT_INPUT
+        return _run_plan(fleet, [n.strip() for n in names if n.strip()], budget, args.out, args.plot, _pick(console, err), args.quiet)
+    # The main job: plan the mission into a records folder.
+    record = args.record or Path("records") / datetime.now().strftime("%Y%m%d-%H%M%S")
+    budget = args.budget if args.budget is not None else fleet.planner.compute_budget_s
+    code = _run_plan(
+        fleet, list(fleet.planner.solvers), budget, record / "plan.json", record / "plan.png",
+        _pick(console, err), args.quiet,
+    )
+    if code == EXIT_OK:
+        console.print(f"records in {record}")
+    return code
+
+
+def _pick(console: Console, err: Console) -> Console:
+    """Results go to stdout; errors inside _run_plan go there too, in red."""
+    del err
+    return console
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,76 @@
+"""Algorithm 1 (Iterative Planning): a chain of solvers under one compute budget.
+
+Each solver gets the time that is left; a solver's plan replaces the
+incumbent only if its objective is no worse (keep-best); every plan in the
+chain has passed the continuous-model check, so whatever the chain holds when
+the budget runs out can be executed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from planner.errors import PlanningError, SolverTimeout
+from planner.plan import Plan, SolverRecord
+from planner.problem import PlanningProblem
+from planner.solvers import Budget, Solver, SolverResult, TdoSolver
+from planner.verify import VerificationReport
+
+__all__ = ["IterativeResult", "UnknownSolver", "iterative_plan", "make_solvers"]
+
+
+class UnknownSolver(ValueError):
+    """A solver name in a chain that no solver answers to."""
+
+
+SOLVERS: dict[str, type] = {"tdo": TdoSolver}
+
+
+def make_solvers(names: Sequence[str]) -> list[Solver]:
+    chain: list[Solver] = []
+    for name in names:
+        cls = SOLVERS.get(name)
+        if cls is None:
+            known = ", ".join(sorted(SOLVERS))
+            raise UnknownSolver(f"unknown solver {name!r} (known: {known})")
+        chain.append(cls())
+    return chain
+
+
+@dataclass(frozen=True)
+class IterativeResult:
+    plan: Plan  # with the compute records filled in
+    report: VerificationReport
+    records: tuple[SolverRecord, ...]
+    compute_s: float
+
+
+def iterative_plan(
+    problem: PlanningProblem, solvers: Sequence[Solver], budget: Budget
+) -> IterativeResult:
+    """Run the chain; raise the first solver's error if no solver produced a plan."""
+    t_start = time.monotonic()
+    best: SolverResult | None = None
+    records: list[SolverRecord] = []
+    first_error: PlanningError | None = None
+    for solver in solvers:
+        if budget.expired():
+            break
+        t0 = time.monotonic()
+        try:
+            result = solver.solve(problem, budget, best.plan if best else None)
+        except PlanningError as exc:
+            records.append(SolverRecord(solver.name, None, time.monotonic() - t0, False))
+            first_error = first_error or exc
+            continue
+        accepted = best is None or result.objective_s <= best.objective_s
+        records.append(SolverRecord(solver.name, result.objective_s, time.monotonic() - t0, accepted))
+        if accepted:
+            best = result
+    if best is None:
+        raise first_error or SolverTimeout("no solver ran within the budget")
+    total = time.monotonic() - t_start
+    plan = best.plan.with_compute(total, records)
+    return IterativeResult(plan=plan, report=best.report, records=tuple(records), compute_s=total)
