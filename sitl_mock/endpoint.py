@@ -51,6 +51,7 @@ class VehicleEndpoint:
         faults: FaultModel | None = None,
         rate_hz: float | None = None,
         mission_retry_s: float = 1.5,
+        mission_retries: int = 5,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.system_id = system_id
@@ -61,7 +62,12 @@ class VehicleEndpoint:
         self.scheduler = TelemetryScheduler(rate_hz)
         self.builder = TelemetryBuilder(autopilot, autopilot.frame, epoch_s)
         self.mission = MissionServer(
-            autopilot, self.send, self.faults, retry_s=mission_retry_s, clock=clock
+            autopilot,
+            self.send,
+            self.faults,
+            retry_s=mission_retry_s,
+            max_retries=mission_retries,
+            clock=clock,
         )
         self._requested: list[int] = []  # MAV_CMD_REQUEST_MESSAGE: sent right after the ACK
         self.commands = CommandHandler(

@@ -50,6 +50,8 @@ class MockFleet:
     without an explicit `connection` (0: ephemeral ports, read them from
     `address()`); `connections` overrides single vehicles' connection strings.
     `rate_hz` sets every telemetry stream's rate (None: SITL's defaults).
+    `mission_retry_s` / `mission_retries`: an upload item that does not arrive is
+    requested again after that many wall seconds, at most that many times.
     """
 
     def __init__(
@@ -65,6 +67,7 @@ class MockFleet:
         tick_hz: float = 50.0,
         sim_step_s: float = 0.1,
         mission_retry_s: float = 1.5,
+        mission_retries: int = 5,
         kinematics: Kinematics | None = None,
     ) -> None:
         self.config = config
@@ -92,6 +95,7 @@ class MockFleet:
                 faults=model,
                 rate_hz=rate_hz,
                 mission_retry_s=mission_retry_s,
+                mission_retries=mission_retries,
             )
         self._links: dict[str, TcpServerLink | UdpLink] = {}
         self._clock_task: asyncio.Task[None] | None = None

@@ -41,21 +41,20 @@ def item_msg(seq: int, spec: tuple[int, int, float, float, float], target: int =
 async def upload(
     c: MavClient, specs: list[tuple[int, int, float, float, float]], *, resend_s: float = 5.0
 ) -> Any:
-    """A GCS upload that answers every request, resending MISSION_COUNT if nothing comes."""
-    c.send(M.MAVLink_mission_count_message(1, 1, len(specs), 0))
-    got_request = False
+    """A GCS upload that answers every request and, hearing nothing, repeats its last packet."""
+    last: Any = M.MAVLink_mission_count_message(1, 1, len(specs), 0)
+    c.send(last)
     async with asyncio.timeout(40):
         while True:
             try:
                 msg = await c.expect_any(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout=resend_s)
             except TimeoutError:
-                if not got_request:
-                    c.send(M.MAVLink_mission_count_message(1, 1, len(specs), 0))
+                c.send(last)  # our packet or the answer was lost
                 continue
             if msg.get_type() == "MISSION_ACK":
                 return msg
-            got_request = True
-            c.send(item_msg(msg.seq, specs[msg.seq]))
+            last = item_msg(msg.seq, specs[msg.seq])
+            c.send(last)
 
 
 async def download(c: MavClient) -> list[Any]:
@@ -170,9 +169,11 @@ async def test_items_that_do_not_come_are_requested_again(fleet: MockFleet) -> N
 async def test_lossy_upload_completes_through_rerequests() -> None:
     """With 30 % loss each way the upload still completes, and the mission is intact."""
     faults = FaultConfig(loss_in=0.3, loss_out=0.3)
+    # Telemetry shares the outbound loss stream, so which packets drop depends on timing:
+    # allow enough re-requests that a run of losses cannot cancel the upload.
     cfg = fleet_config()
     async with MockFleet(
-        cfg, speedup=5, seed=7, base_port=0, faults=faults, mission_retry_s=0.2
+        cfg, speedup=5, seed=7, base_port=0, faults=faults, mission_retry_s=0.2, mission_retries=50
     ) as fleet:
         specs = items_for(fleet)
         async with mav_client(fleet.address("uav1")) as c:
