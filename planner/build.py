@@ -204,8 +204,13 @@ def _last_activity(timeline: list[Breakpoint]) -> float:
     return t
 
 
-def trajectory_to_plan(traj: DiscreteTrajectory, *, solver: str = "tdo") -> Plan:
-    """The implementation zeta of `traj`, as a verified-ready plan file."""
+def trajectory_to_plan(traj: DiscreteTrajectory, *, trim: bool = True) -> Plan:
+    """The implementation zeta of `traj`, as a plan file.
+
+    With `trim` the mission ends when the last vehicle has finished its last
+    move; without it, at the trajectory's last step boundary (so every step,
+    including trailing charging, is part of the implementation).
+    """
     s = traj.system
     p = s.problem
     rules = p.rules
@@ -223,8 +228,9 @@ def trajectory_to_plan(traj: DiscreteTrajectory, *, solver: str = "tdo") -> Plan
             if arrive_kind and arrive_kind[-1].mode in ("dock", "landed"):
                 finish += rules.landing_time_s
         t_end = max(t_end, finish)
-    t_end = max(t_end, 1e-3)
-    t_end = _ceil_ms(t_end)
+    if not trim:
+        t_end = max(t_end, traj.horizon * s.step_s)
+    t_end = _ceil_ms(max(t_end, 1e-3))
     by_id = {a.id: a for a in p.agents}
     vehicles = []
     for v in p.fleet.vehicles:

@@ -98,7 +98,7 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
                 if depot in charging_depots:
                     limit = lv.charged(a.level)
                 elif depot is not None:
-                    limit = a.level
+                    limit = a.level - lv.ground_cost
                 else:
                     limit = a.level - lv.landed_cost
                 if b.level > limit:

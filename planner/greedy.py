@@ -157,7 +157,7 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
                 new_level = lv.charged(u.level)
                 depot_load[u.node] = depot_load.get(u.node, 0) + 1
             elif u.node in depot_nodes:
-                new_level = u.level
+                new_level = u.level - lv.ground_cost
             else:
                 new_level = u.level - lv.landed_cost
             if new_level < lv.reserve:

@@ -70,7 +70,7 @@ def flight_energy(
         FlightOption.DASH_HOVER: spec.power.power_w(vmax) * dash_t
         + spec.power.hover_w() * (step_s - dash_t),
     }
-    if rules.off_pad_landing:
+    if rules.off_pad_landing and dash_t + rules.landing_time_s + rules.takeoff_time_s <= step_s:
         options[FlightOption.DASH_LAND] = spec.power.power_w(vmax) * dash_t
     best = min(options, key=lambda o: options[o])
     return options[best] + overhead, best
@@ -87,7 +87,8 @@ class UavLevels:
     class_radius_m: tuple[float, ...]  # flight classes: distance up to radius[j]
     class_cost: tuple[int, ...]  # levels a flight step of class j costs (ceil)
     hover_cost: int  # a stationary step in the air (ceil Pe_a(0) gamma_d)
-    landed_cost: int  # a stationary step landed off-pad (0) or hovering if not allowed
+    ground_cost: int  # a step on the ground that does not charge: a take-off may end it
+    landed_cost: int  # a stationary step off-pad: landed (ground_cost) or hovering if not allowed
     charge_gain: int  # levels gained per charging step in the linear part (floor)
     charge_table: tuple[int, ...]  # level after one charging step from level b (floor, exact)
 
@@ -349,12 +350,16 @@ def _uav_levels(
         costs.append(math.ceil(worst / unit - 1e-9))
         lo = r
     hover = math.ceil(spec.hover_energy(step) / unit - 1e-9)
-    landed = 0 if rules.off_pad_landing else hover
+    # The continuous model pays a take-off at the end of the ground segment it ends, so
+    # every ground step of the discrete model pays one (it cannot tell which step ends).
+    ground = math.ceil(rules.takeoff_energy_j / unit - 1e-9)
+    landed = ground if rules.off_pad_landing else hover
     t_charge = charge_time_per_step(rules, step)
     table = tuple(
-        min(n, math.floor(spec.charged(b * unit, t_charge) / unit + 1e-9)) for b in range(n + 1)
+        max(0, min(n, math.floor((spec.charged(b * unit, t_charge) - rules.takeoff_energy_j) / unit + 1e-9)))
+        for b in range(n + 1)
     )
-    gain = math.floor(spec.charge.power_w * t_charge / unit + 1e-9)
+    gain = math.floor((spec.charge.power_w * t_charge - rules.takeoff_energy_j) / unit + 1e-9)
     state = problem.start.vehicle(agent.id)
     return UavLevels(
         levels=n,
@@ -364,6 +369,7 @@ def _uav_levels(
         class_radius_m=radii,
         class_cost=tuple(costs),
         hover_cost=hover,
+        ground_cost=ground,
         landed_cost=landed,
         charge_gain=gain,
         charge_table=table,

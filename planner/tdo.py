@@ -301,7 +301,7 @@ class _Model:
             if d in self.charging_depots:
                 self._charge(_and(run, stay, here[d]), b0, b1, lv)
             else:
-                add(_implies(_and(run, stay, here[d]), b1 <= b0))
+                add(_implies(_and(run, stay, here[d]), b1 <= b0 - lv.ground_cost))
         add(_implies(_and(run, stay, _not(at_depot)), b1 <= b0 - lv.landed_cost))
         # Docked on UGV g: with it at both ends of the step; charges unless the UGV is too fast.
         for g, dock in zip(self.ugvs, docks, strict=True):
@@ -310,7 +310,7 @@ class _Model:
                 add(_implies(_and(dock, self.atg[g][k][p]), here[a]))
                 add(_implies(_and(dock, self.atg[g][k + 1][p]), nxt[a]))
             self._charge(_and(run, dock, _not(self.nocharge[g][k])), b0, b1, lv)
-            add(_implies(_and(run, dock, self.nocharge[g][k]), b1 <= b0))
+            add(_implies(_and(run, dock, self.nocharge[g][k]), b1 <= b0 - lv.ground_cost))
 
     def _charge(self, guard: z3.BoolRef, b0: z3.ArithRef, b1: z3.ArithRef, lv: object) -> None:
         """b1 <= table[b0], the exact floor of one charging step (Eq. aircharge)."""

@@ -1,0 +1,105 @@
+"""TDO: verified plans on arl-corridor and generated scenarios, and distinct failure outcomes."""
+
+from pathlib import Path
+
+import pytest
+
+from planner.discrete import transition_errors
+from planner.errors import InfeasibleError, SolverTimeout
+from planner.greedy import construct_discrete
+from planner.iterative import iterative_plan, make_solvers
+from planner.problem import PlanningProblem
+from planner.sampling import build_sampled_system
+from planner.solvers import Budget, TdoSolver
+from planner.tdo import solve_tdo
+from planner.verify import verify
+from tests.planner.scenarios import small_fleet
+from vehicle_models.fleet import load_fleet, parse_fleet
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def corridor():
+    return PlanningProblem.from_fleet(load_fleet(ROOT / "configs/fleet.yaml"))
+
+
+def test_constructive_plan_is_in_td(corridor):
+    """The warm start is an execution trajectory of S_d that stands on every site."""
+    system = build_sampled_system(corridor)
+    traj = construct_discrete(system)
+    assert transition_errors(traj) == []
+    assert set(traj.visited_sites()) == set(system.site_node)
+
+
+def test_corridor_plan_verifies(corridor):
+    """TDO on arl-corridor returns a plan that passes the continuous-model check."""
+    result = TdoSolver().solve(corridor, Budget.seconds(8))
+    report = verify(result.plan, corridor.fleet, corridor.world)
+    assert report.ok, report.violations
+    assert set(report.visit_times) >= {s.id for s in corridor.sites}
+    assert result.plan.mission_time_s <= 120 * 60  # the paper's TDO: 120 min
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_small_scenarios_verify(seed):
+    """On generated maps the TDO plan is verified and Z3's trajectories stay in T_d."""
+    problem = PlanningProblem.from_fleet(small_fleet(seed))
+    system = build_sampled_system(problem)
+    import time
+
+    result = solve_tdo(system, time.monotonic() + 5, warm=None)
+    assert transition_errors(result.trajectory) == []
+    plan = TdoSolver().solve(problem, Budget.seconds(5)).plan
+    assert verify(plan, problem.fleet, problem.world).ok
+
+
+def test_z3_alone_finds_small_plans():
+    """Without a warm start Z3 searches the horizon upward and finds a plan."""
+    import time
+
+    problem = PlanningProblem.from_fleet(small_fleet(1, uavs=1))
+    system = build_sampled_system(problem)
+    result = solve_tdo(system, time.monotonic() + 20)
+    assert result.horizon >= 1
+    assert any(c.result == "sat" for c in result.checks)
+
+
+def _unreachable_fleet():
+    """A lone UAV whose battery cannot reach the far end of the road."""
+    doc = {
+        "scenario": "too-far",
+        "origin": {"lat": 39.5, "lon": -76.7},
+        "map": {"x_max": 30000, "y_max": 30000},
+        "roads": [{"id": "R", "points": [[1000, 1000], [9000, 1000]]}],
+        "depots": [{"id": "S", "x": 1000, "y": 1000}],
+        "vehicles": [
+            {"id": "uav1", "type": "uav", "start": "S", "battery_j": 40000, "max_speed_mps": 16}
+        ],
+        "planner": {"max_horizon_steps": 8, "road_spacing_m": 4000},
+    }
+    return parse_fleet(doc)
+
+
+def test_unreachable_site_is_infeasible():
+    """A battery too small to reach a task site gives InfeasibleError, not a crash or a timeout."""
+    problem = PlanningProblem.from_fleet(_unreachable_fleet())
+    with pytest.raises(InfeasibleError):
+        TdoSolver().solve(problem, Budget.seconds(60))
+
+
+def test_no_time_is_a_timeout():
+    """A deadline already past gives SolverTimeout, which is not InfeasibleError."""
+    problem = PlanningProblem.from_fleet(small_fleet(2))
+    system = build_sampled_system(problem)
+    with pytest.raises(SolverTimeout):
+        solve_tdo(system, 0.0)
+    assert not issubclass(SolverTimeout, InfeasibleError)
+
+
+def test_chain_records_and_keeps_best(corridor):
+    """Algorithm 1 with the paper's first solver records compute time and accepts it."""
+    result = iterative_plan(corridor, make_solvers(["tdo"]), Budget.seconds(5))
+    assert [r.name for r in result.records] == ["tdo"]
+    assert result.records[0].accepted
+    assert result.plan.compute_total_s >= result.records[0].compute_s - 1e-6
