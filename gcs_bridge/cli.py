@@ -1,7 +1,8 @@
 """The `gcs-bridge` command line.
 
-    gcs-bridge plan --fleet configs/fleet.yaml --solvers tdo --budget 60 --out plan.json [--plot plan.png]
-    gcs-bridge --fleet configs/fleet.yaml        plan the mission into a timestamped records folder
+    gcs-bridge plan --fleet configs/fleet.yaml --solvers tdo --budget 60 --out plan.json
+                    [--plot plan.png]
+    gcs-bridge --fleet configs/fleet.yaml   (plans the mission into records/<timestamp>/)
 
 Exit codes: 0 done, 2 bad input (fleet file, arguments), 3 infeasible,
 4 out of compute time, 5 no plan passed the continuous-model check.
@@ -41,12 +42,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--fleet", type=Path, help="fleet file (YAML); see configs/fleet.yaml")
     ap.add_argument("--record", type=Path, help="records folder (default: records/<timestamp>)")
-    ap.add_argument("--budget", type=float, help="compute budget in seconds (default: the fleet file's)")
+    ap.add_argument(
+        "--budget", type=float, help="compute budget in seconds (default: the fleet file's)"
+    )
     ap.add_argument("--quiet", action="store_true", help="logs only")
     sub = ap.add_subparsers(dest="command")
     plan = sub.add_parser("plan", help="compute a verified plan file (uavugv-plan/1)")
     plan.add_argument("--fleet", type=Path, required=True, help="fleet file (YAML)")
-    plan.add_argument("--solvers", default=None, help="comma-separated solver chain (default: the fleet file's)")
+    plan.add_argument(
+        "--solvers", default=None, help="comma-separated solver chain (default: the fleet file's)"
+    )
     plan.add_argument("--budget", type=float, default=None, help="total compute budget, seconds")
     plan.add_argument("--out", type=Path, required=True, help="plan file to write (JSON)")
     plan.add_argument("--plot", type=Path, default=None, help="also draw the plan to this PNG")
@@ -115,12 +120,15 @@ def _run_plan(
     return EXIT_OK
 
 
-def _print_summary(result: IterativeResult, fleet: FleetConfig, console: Console, wall: float) -> None:
+def _print_summary(
+    result: IterativeResult, fleet: FleetConfig, console: Console, wall: float
+) -> None:
     plan = result.plan
     coverage = plan.coverage_time_s
+    cov = "-" if coverage is None else f"{coverage / 60:.1f} min"
     console.print(
-        f"mission time {plan.mission_time_s / 60:.1f} min, coverage time "
-        f"{'-' if coverage is None else f'{coverage / 60:.1f} min'}, compute time {result.compute_s:.1f} s"
+        f"mission time {plan.mission_time_s / 60:.1f} min, coverage time {cov}, "
+        f"compute time {result.compute_s:.1f} s"
     )
     solvers = Table(title="solvers", show_edge=False)
     for col in ("solver", "objective (min)", "compute (s)", "accepted"):
@@ -142,7 +150,10 @@ def _print_summary(result: IterativeResult, fleet: FleetConfig, console: Console
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.WARNING if args.quiet else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     console = Console(stderr=False)
     err = Console(stderr=True)
     fleet = _load(args.fleet, err)
@@ -154,13 +165,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         if budget <= 0:
             err.print("gcs-bridge: --budget: must be > 0", style="red")
             return EXIT_INPUT
-        return _run_plan(fleet, [n.strip() for n in names if n.strip()], budget, args.out, args.plot, _pick(console, err), args.quiet)
+        return _run_plan(
+            fleet,
+            [n.strip() for n in names if n.strip()],
+            budget,
+            args.out,
+            args.plot,
+            _pick(console, err),
+            args.quiet,
+        )
     # The main job: plan the mission into a records folder.
     record = args.record or Path("records") / datetime.now().strftime("%Y%m%d-%H%M%S")
     budget = args.budget if args.budget is not None else fleet.planner.compute_budget_s
     code = _run_plan(
-        fleet, list(fleet.planner.solvers), budget, record / "plan.json", record / "plan.png",
-        _pick(console, err), args.quiet,
+        fleet,
+        list(fleet.planner.solvers),
+        budget,
+        record / "plan.json",
+        record / "plan.png",
+        _pick(console, err),
+        args.quiet,
     )
     if code == EXIT_OK:
         console.print(f"records in {record}")

@@ -19,6 +19,7 @@ continuous model.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 
@@ -79,21 +80,29 @@ def _ugv_timeline(traj: DiscreteTrajectory, gid: str) -> list[Breakpoint]:
         site = visited.get((gid, k))
         if st.moving:
             path = roads.path(here, nxt)
-            length = sum(math.dist(a, b) for a, b in zip(path, path[1:], strict=False))
+            length = sum(math.dist(a, b) for a, b in itertools.pairwise(path))
             speed = length / step
-            out.append(Breakpoint(t0, here[0], here[1], "move", energy_j=st.level * unit, site=site))
+            out.append(
+                Breakpoint(t0, here[0], here[1], "move", energy_j=st.level * unit, site=site)
+            )
             cum = 0.0
-            for a, b in zip(path, path[1:-1], strict=False):
+            for a, b in itertools.pairwise(path):
                 cum += math.dist(a, b)
                 out.append(Breakpoint(t0 + cum / speed, b[0], b[1], "move"))
         else:
-            out.append(Breakpoint(t0, here[0], here[1], "wait", energy_j=st.level * unit, site=site))
+            out.append(
+                Breakpoint(t0, here[0], here[1], "wait", energy_j=st.level * unit, site=site)
+            )
     last = steps[-1]
     end_xy = s.ugv_nodes[last.node]
     out.append(
         Breakpoint(
-            traj.horizon * step, end_xy[0], end_xy[1], "wait",
-            energy_j=last.level * unit, site=visited.get((gid, traj.horizon)),
+            traj.horizon * step,
+            end_xy[0],
+            end_xy[1],
+            "wait",
+            energy_j=last.level * unit,
+            site=visited.get((gid, traj.horizon)),
         )
     )
     return out
@@ -132,11 +141,15 @@ def _uav_timeline(traj: DiscreteTrajectory, uid: str) -> list[Breakpoint]:
                     else:
                         out.append(Breakpoint(arrive, nxt[0], nxt[1], "landed"))
         elif st.action is UavAction.DOCK:
-            out.append(Breakpoint(t0, here[0], here[1], "dock", host=st.host, energy_j=belief, site=site))
+            out.append(
+                Breakpoint(t0, here[0], here[1], "dock", host=st.host, energy_j=belief, site=site)
+            )
         else:
             depot = _depot_at(traj, here)
             mode: Mode = "dock" if depot else ("landed" if p.rules.off_pad_landing else "hover")
-            out.append(Breakpoint(t0, here[0], here[1], mode, host=depot, energy_j=belief, site=site))
+            out.append(
+                Breakpoint(t0, here[0], here[1], mode, host=depot, energy_j=belief, site=site)
+            )
     last = steps[-1]
     end_xy = s.uav_nodes[last.node]
     t_end = traj.horizon * step
@@ -148,8 +161,13 @@ def _uav_timeline(traj: DiscreteTrajectory, uid: str) -> list[Breakpoint]:
         host = _depot_at(traj, end_xy) or _ugv_host_at(traj, end_xy, traj.horizon)
     out.append(
         Breakpoint(
-            t_end, end_xy[0], end_xy[1], "dock", host=host,
-            energy_j=last.level * unit, site=visited.get((uid, traj.horizon)),
+            t_end,
+            end_xy[0],
+            end_xy[1],
+            "dock",
+            host=host,
+            energy_j=last.level * unit,
+            site=visited.get((uid, traj.horizon)),
         )
     )
     return out
@@ -198,7 +216,7 @@ def _finish(timeline: list[Breakpoint], t_end: float) -> tuple[Breakpoint, ...]:
 def _last_activity(timeline: list[Breakpoint]) -> float:
     """When a vehicle's final move is over: the start of the segment after its last move."""
     t = 0.0
-    for a, b in zip(timeline, timeline[1:], strict=False):
+    for a, b in itertools.pairwise(timeline):
         if a.mode == "move":
             t = b.t
     return t
@@ -241,9 +259,7 @@ def trajectory_to_plan(traj: DiscreteTrajectory, *, trim: bool = True) -> Plan:
             # Extend the final stationary segment up to the mission end.
             tl = [*tl, replace(tl[-1], t=t_end, site=None, energy_j=None)]
         start = p.start.vehicle(v.id)
-        vehicles.append(
-            VehiclePlan(v.id, by_id[v.id].type, start.energy_j, _finish(tl, t_end))
-        )
+        vehicles.append(VehiclePlan(v.id, by_id[v.id].type, start.energy_j, _finish(tl, t_end)))
     sites = tuple(TaskSitePoint(site.id, site.x, site.y) for site in p.sites)
     draft = Plan(
         scenario=p.world.scenario,

@@ -83,14 +83,18 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
         for k in range(k_max):
             a, b = steps[k], steps[k + 1]
             if b.level < lv.reserve or b.level > lv.levels:
-                errors.append(f"{uid} step {k}: level {b.level} outside [{lv.reserve}, {lv.levels}]")
+                errors.append(
+                    f"{uid} step {k}: level {b.level} outside [{lv.reserve}, {lv.levels}]"
+                )
             if a.action is UavAction.FLY:
                 if b.node not in s.uav_neighbours[uid][a.node]:
                     errors.append(f"{uid} step {k}: {a.node}->{b.node} is not a neighbour")
                     continue
                 cost = lv.class_cost[s.uav_class_of(uid, a.node, b.node)]
                 if b.level > a.level - cost:
-                    errors.append(f"{uid} step {k}: flight costs {cost}, level {a.level}->{b.level}")
+                    errors.append(
+                        f"{uid} step {k}: flight costs {cost}, level {a.level}->{b.level}"
+                    )
             elif a.action is UavAction.STAY:
                 if b.node != a.node:
                     errors.append(f"{uid} step {k}: moved while staying")
@@ -124,9 +128,7 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
         for k in range(k_max):
             a, b = steps[k], steps[k + 1]
             charging = sum(
-                1
-                for u in traj.uav.values()
-                if u[k].action is UavAction.DOCK and u[k].host == gid
+                1 for u in traj.uav.values() if u[k].action is UavAction.DOCK and u[k].host == gid
             )
             if charging > s.problem.agent(gid).ugv.pads:  # type: ignore[union-attr]
                 errors.append(f"{gid} step {k}: {charging} UAVs on its pads")

@@ -102,7 +102,9 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
     charging_depots = {s.depot_node[d.id] for d in p.world.depots if d.charges_uavs}
     depot_nodes = set(s.depot_node.values())
     # Docking on a UGV is used only where the rules let a moving UGV take UAVs.
-    ugv_docking = rules.ugv_max_speed_docking_mps is None and rules.ugv_max_speed_charging_mps is None
+    ugv_docking = (
+        rules.ugv_max_speed_docking_mps is None and rules.ugv_max_speed_charging_mps is None
+    )
     uavs = [_Uav(a.id, s.start_node[a.id], s.uav_levels[a.id].start) for a in p.uavs]
     ugvs = [_Ugv(a.id, s.start_node[a.id], s.ugv_levels[a.id].start) for a in p.ugvs]
     paths = {u.id: _paths(s, u.id) for u in uavs}
@@ -114,7 +116,9 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
     def mark_visited() -> None:
         for site in list(remaining):
             node, road = s.site_node[site], s.site_road_node.get(site)
-            if any(u.node == node for u in uavs) or (road is not None and any(g.node == road for g in ugvs)):
+            if any(u.node == node for u in uavs) or (
+                road is not None and any(g.node == road for g in ugvs)
+            ):
                 remaining.discard(site)
 
     def ended(u: _Uav) -> bool:
@@ -127,7 +131,9 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
                 u.steps.append(UavStep(u.node, u.level, None))
             for g in ugvs:
                 g.steps.append(UgvStep(g.node, g.level, False))
-            traj = DiscreteTrajectory(s, k, {u.id: tuple(u.steps) for u in uavs}, {g.id: tuple(g.steps) for g in ugvs})
+            traj = DiscreteTrajectory(
+                s, k, {u.id: tuple(u.steps) for u in uavs}, {g.id: tuple(g.steps) for g in ugvs}
+            )
             errors = transition_errors(traj)
             if errors:
                 raise InfeasibleError(f"constructive plan left T_d: {errors[0]}")
@@ -144,8 +150,18 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
         landing_at: dict[tuple[str, int], int] = {}
         for u in uavs:
             action, nxt, host = _uav_choice(
-                s, u, remaining, claimed, paths[u.id], to_charge[u.id], to_end[u.id],
-                charging_depots, depot_nodes, ugvs if ugv_docking else [], ugv_next, road_of_air,
+                s,
+                u,
+                remaining,
+                claimed,
+                paths[u.id],
+                to_charge[u.id],
+                to_end[u.id],
+                charging_depots,
+                depot_nodes,
+                ugvs if ugv_docking else [],
+                ugv_next,
+                road_of_air,
             )
             lv = s.uav_levels[u.id]
             if action is UavAction.FLY:

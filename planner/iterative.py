@@ -66,7 +66,9 @@ def iterative_plan(
             first_error = first_error or exc
             continue
         accepted = best is None or result.objective_s <= best.objective_s
-        records.append(SolverRecord(solver.name, result.objective_s, time.monotonic() - t0, accepted))
+        records.append(
+            SolverRecord(solver.name, result.objective_s, time.monotonic() - t0, accepted)
+        )
         if accepted:
             best = result
     if best is None:

@@ -138,7 +138,8 @@ class VehiclePlan:
                 type=vtype,
                 initial_energy_j=_finite(data["initial_energy_j"], f"{where}.initial_energy_j"),
                 timeline=tuple(
-                    Breakpoint.from_json(bp, f"{where}.timeline[{i}]") for i, bp in enumerate(timeline)
+                    Breakpoint.from_json(bp, f"{where}.timeline[{i}]")
+                    for i, bp in enumerate(timeline)
                 ),
             )
         except KeyError as exc:
@@ -245,7 +246,9 @@ class Plan:
                 origin_lon=_finite(origin["lon"], "origin.lon"),
                 task_sites=tuple(
                     TaskSitePoint(
-                        str(s["id"]), _finite(s["x"], f"task_sites[{i}].x"), _finite(s["y"], f"task_sites[{i}].y")
+                        str(s["id"]),
+                        _finite(s["x"], f"task_sites[{i}].x"),
+                        _finite(s["y"], f"task_sites[{i}].y"),
                     )
                     for i, s in enumerate(data["task_sites"])
                 ),
@@ -256,7 +259,9 @@ class Plan:
                 solvers=tuple(
                     SolverRecord(
                         name=str(s["name"]),
-                        objective_s=None if s.get("objective_s") is None else float(s["objective_s"]),
+                        objective_s=None
+                        if s.get("objective_s") is None
+                        else float(s["objective_s"]),
                         compute_s=float(s.get("compute_s", 0.0)),
                         accepted=bool(s.get("accepted", False)),
                     )

@@ -280,7 +280,9 @@ def build_sampled_system(
         spec = _ugv_spec(agent)
         reach = spec.max_speed_mps * step
         ugv_neighbours[agent.id] = tuple(
-            tuple(int(q) for q in np.flatnonzero((road_dist[p] <= reach + 1e-6) & (road_dist[p] > 0)))
+            tuple(
+                int(q) for q in np.flatnonzero((road_dist[p] <= reach + 1e-6) & (road_dist[p] > 0))
+            )
             for p in range(len(road))
         )
         lv = _ugv_levels(problem, agent, spec, rules, step)
@@ -294,7 +296,9 @@ def build_sampled_system(
     start_node: dict[str, int] = {}
     for v in problem.start.vehicles:
         nodes = air if v.type == "uav" else road
-        start_node[v.id] = min(range(len(nodes)), key=lambda i, v=v: math.dist(nodes[i], (v.x, v.y)))
+        start_node[v.id] = min(
+            range(len(nodes)), key=lambda i, v=v: math.dist(nodes[i], (v.x, v.y))
+        )
 
     return SampledSystem(
         problem=problem,
@@ -356,7 +360,15 @@ def _uav_levels(
     landed = ground if rules.off_pad_landing else hover
     t_charge = charge_time_per_step(rules, step)
     table = tuple(
-        max(0, min(n, math.floor((spec.charged(b * unit, t_charge) - rules.takeoff_energy_j) / unit + 1e-9)))
+        max(
+            0,
+            min(
+                n,
+                math.floor(
+                    (spec.charged(b * unit, t_charge) - rules.takeoff_energy_j) / unit + 1e-9
+                ),
+            ),
+        )
         for b in range(n + 1)
     )
     gain = math.floor((spec.charge.power_w * t_charge - rules.takeoff_energy_j) / unit + 1e-9)

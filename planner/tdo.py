@@ -36,6 +36,7 @@ deadline passes (unknown).
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -133,9 +134,7 @@ class _Model:
         self.nocharge: dict[str, list[z3.BoolRef]] = {g: [] for g in self.ugvs}
         self.running: list[z3.BoolRef] = []
         self.vis: dict[str, list[z3.BoolRef]] = {s: [] for s in system.site_node}
-        self.charging_depots = {
-            system.depot_node[d.id] for d in p.world.depots if d.charges_uavs
-        }
+        self.charging_depots = {system.depot_node[d.id] for d in p.world.depots if d.charges_uavs}
         self.depot_nodes = set(system.depot_node.values())
         self.built = -1
         self._add_boundary(0)
@@ -195,7 +194,12 @@ class _Model:
             if k > 0:
                 opts.append(self.dock[(u, g)][k - 1])
             opts.append(
-                _or([_and(self.at[u][k][self.sys.ugv_to_uav[p]], self.atg[g][k][p]) for p in range(self.n_road)])
+                _or(
+                    [
+                        _and(self.at[u][k][self.sys.ugv_to_uav[p]], self.atg[g][k][p])
+                        for p in range(self.n_road)
+                    ]
+                )
             )
         return _or(opts)
 
@@ -222,7 +226,7 @@ class _Model:
 
     def _symmetry_at_step_one(self) -> None:
         for group in self.symmetric:
-            for u1, u2 in zip(group, group[1:], strict=False):
+            for u1, u2 in itertools.pairwise(group):
                 idx1 = z3.Sum([z3.If(x, i, 0) for i, x in enumerate(self.at[u1][1])])
                 idx2 = z3.Sum([z3.If(x, i, 0) for i, x in enumerate(self.at[u2][1])])
                 self.solver.add(idx1 <= idx2)
@@ -262,7 +266,11 @@ class _Model:
         for d in s.problem.world.depots:
             if d.uav_pads is not None:
                 node = s.depot_node[d.id]
-                add(z3.AtMost(*[_and(self.stay[u][k], self.at[u][k][node]) for u in self.uavs], d.uav_pads))
+                add(
+                    z3.AtMost(
+                        *[_and(self.stay[u][k], self.at[u][k][node]) for u in self.uavs], d.uav_pads
+                    )
+                )
         if rules.single_pad_operations:
             self._one_at_a_time(k)
         if rules.ugv_max_speed_docking_mps is not None:
@@ -290,13 +298,19 @@ class _Model:
                 r = lv.class_radius_m[j]
                 within = [q for q in neigh if s.uav_dist[p, q] <= r + 1e-6]
                 guard = [fly, here[p]] + ([le[j]] if j < classes - 1 else [])
-                add(_implies(_and(guard), _or([nxt[q] for q in within]) if within else z3.BoolVal(False)))
+                add(
+                    _implies(
+                        _and(guard), _or([nxt[q] for q in within]) if within else z3.BoolVal(False)
+                    )
+                )
             add(_implies(_and(stay, here[p]), nxt[p]))
         add(_implies(_and(run, fly), b1 <= b0 - lv.class_cost[0]))
         for j in range(1, classes):
             add(_implies(_and(run, fly, _not(le[j - 1])), b1 <= b0 - lv.class_cost[j]))
         # Staying: charge on a charging depot's pad, sit on another depot, else landed/hover.
-        at_depot = _or([here[d] for d in self.depot_nodes]) if self.depot_nodes else z3.BoolVal(False)
+        at_depot = (
+            _or([here[d] for d in self.depot_nodes]) if self.depot_nodes else z3.BoolVal(False)
+        )
         for d in self.depot_nodes:
             if d in self.charging_depots:
                 self._charge(_and(run, stay, here[d]), b0, b1, lv)
@@ -341,7 +355,11 @@ class _Model:
         fast_edges = []
         for p in range(self.n_road):
             neigh = s.ugv_neighbours[g][p]
-            add(_implies(_and(mv, here[p]), _or([nxt[q] for q in neigh]) if neigh else z3.BoolVal(False)))
+            add(
+                _implies(
+                    _and(mv, here[p]), _or([nxt[q] for q in neigh]) if neigh else z3.BoolVal(False)
+                )
+            )
             add(_implies(_and(_not(mv), here[p]), nxt[p]))
             for q in neigh:
                 cost = s.ugv_edge_cost[g][(p, q)]
@@ -363,7 +381,9 @@ class _Model:
             add(z3.AtMost(*lands, 1), z3.AtMost(*offs, 1))
         for d in self.depot_nodes:
             lands = [_and(self.stay[u][k], self.at[u][k][d], self.fly[u][k - 1]) for u in self.uavs]
-            offs = [_and(self.stay[u][k - 1], self.at[u][k - 1][d], self.fly[u][k]) for u in self.uavs]
+            offs = [
+                _and(self.stay[u][k - 1], self.at[u][k - 1][d], self.fly[u][k]) for u in self.uavs
+            ]
             add(z3.AtMost(*lands, 1), z3.AtMost(*offs, 1))
 
     def _slow_while_docking(self, k: int, limit: float) -> None:
@@ -434,10 +454,16 @@ class _Model:
     def decode(self) -> DiscreteTrajectory:
         m = self.solver.model()
         s = self.sys
-        stop = next(k for k in range(self.built + 1) if not z3.is_true(m.eval(self.running[k], model_completion=True)))
+        stop = next(
+            k
+            for k in range(self.built + 1)
+            if not z3.is_true(m.eval(self.running[k], model_completion=True))
+        )
 
         def node(lits: list[z3.BoolRef]) -> int:
-            return next(i for i, x in enumerate(lits) if z3.is_true(m.eval(x, model_completion=True)))
+            return next(
+                i for i, x in enumerate(lits) if z3.is_true(m.eval(x, model_completion=True))
+            )
 
         def val(x: z3.ArithRef) -> int:
             return m.eval(x, model_completion=True).as_long()  # type: ignore[attr-defined]
@@ -456,7 +482,9 @@ class _Model:
                     else:
                         action = UavAction.DOCK
                         host = next(
-                            g for g in self.ugvs if z3.is_true(m.eval(self.dock[(u, g)][k], model_completion=True))
+                            g
+                            for g in self.ugvs
+                            if z3.is_true(m.eval(self.dock[(u, g)][k], model_completion=True))
                         )
                 steps.append(UavStep(node(self.at[u][k]), val(self.b[u][k]), action, host))
             uav[u] = tuple(steps)
@@ -593,4 +621,6 @@ def solve_tdo(
             break
     if best.horizon == lowest_open and lowest_open > 0 and not proven:
         proven = any(c.result == "unsat" and c.horizon == best.horizon - 1 for c in checks)
-    return TdoResult(trajectory=best, horizon=best.horizon, proven_optimal=proven, checks=tuple(checks))
+    return TdoResult(
+        trajectory=best, horizon=best.horizon, proven_optimal=proven, checks=tuple(checks)
+    )

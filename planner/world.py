@@ -7,6 +7,7 @@ cuts a corner.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -62,7 +63,7 @@ class RoadNetwork:
     def _graph(self) -> nx.Graph:
         g = nx.Graph()
         for _, pts in self.polylines:
-            for a, b in zip(pts, pts[1:], strict=False):
+            for a, b in itertools.pairwise(pts):
                 ka, kb = self._key(a), self._key(b)
                 g.add_edge(ka, kb, weight=math.dist(ka, kb))
         return g
@@ -106,7 +107,7 @@ class RoadNetwork:
 
     def road_distance(self, start: XY, goal: XY) -> float:
         pts = self.path(start, goal)
-        return sum(math.dist(a, b) for a, b in zip(pts, pts[1:], strict=False))
+        return sum(math.dist(a, b) for a, b in itertools.pairwise(pts))
 
     def distances_between(self, points: Sequence[XY]) -> list[list[float]]:
         """All-pairs along-road distances between `points` (one Dijkstra per point)."""

@@ -1,4 +1,4 @@
-"""The fleet file: the world (map, roads, depots, task sites), the vehicles and the planner settings.
+"""The fleet file: the world (map, roads, depots, sites), the vehicles, the planner settings.
 
 It lives beside the physics because everything that simulates or plans needs
 the same description of the vehicles and the world they move in: the planner
@@ -9,6 +9,7 @@ on `vehicle_models`. Loading validates everything once; a broken file raises
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 from typing import Annotated, Literal
@@ -330,4 +331,4 @@ def load_fleet(path: str | Path) -> FleetConfig:
 
 
 def polyline_length(points: list[tuple[float, float]]) -> float:
-    return sum(math.dist(a, b) for a, b in zip(points, points[1:], strict=False))
+    return sum(math.dist(a, b) for a, b in itertools.pairwise(points))

@@ -27,7 +27,9 @@ class LocalFrame:
         crs = f"+proj=aeqd +lat_0={self.lat0} +lon_0={self.lon0} +ellps=WGS84 +units=m"
         object.__setattr__(self, "_proj", Transformer.from_crs("EPSG:4326", crs, always_xy=True))
 
-    def to_local(self, lat: float, lon: float, alt: float | None = None) -> tuple[float, float, float]:
+    def to_local(
+        self, lat: float, lon: float, alt: float | None = None
+    ) -> tuple[float, float, float]:
         """(lat, lon, alt) in degrees/metres -> (x east, y north, z up) in metres."""
         x, y = self._proj.transform(lon, lat)
         z = 0.0 if alt is None else alt - self.alt0

@@ -99,7 +99,9 @@ class ChargeCurve:
             e = self.knee_j
         if e >= self.capacity_j:
             return e
-        return self.capacity_j - (self.capacity_j - e) * math.exp(-self.tail_rate_per_s * duration_s)
+        return self.capacity_j - (self.capacity_j - e) * math.exp(
+            -self.tail_rate_per_s * duration_s
+        )
 
     def time_to_charge(self, from_j: float, to_j: float) -> float:
         """Seconds to charge from `from_j` to `to_j`; inf if `to_j` is at or above capacity."""

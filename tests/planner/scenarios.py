@@ -7,8 +7,15 @@ import random
 from vehicle_models.fleet import FleetConfig, parse_fleet
 
 
-def small_fleet(seed: int, *, uavs: int = 2, ugvs: int = 1, uav_battery_j: float = 287_700.0,
-                strict: bool = False, max_horizon: int = 30) -> FleetConfig:
+def small_fleet(
+    seed: int,
+    *,
+    uavs: int = 2,
+    ugvs: int = 1,
+    uav_battery_j: float = 287_700.0,
+    strict: bool = False,
+    max_horizon: int = 30,
+) -> FleetConfig:
     """A random bent road of 4-7 km with depots at both ends and the fleet at one end."""
     rng = random.Random(seed)
     x, y = 2000.0, 2000.0
@@ -30,18 +37,34 @@ def small_fleet(seed: int, *, uavs: int = 2, ugvs: int = 1, uav_battery_j: float
             {"id": "E", "x": pts[-1][0], "y": pts[-1][1]},
         ],
         "vehicles": [
-            {"id": f"uav{i + 1}", "type": "uav", "start": "S", "battery_j": uav_battery_j,
-             "max_speed_mps": 16}
+            {
+                "id": f"uav{i + 1}",
+                "type": "uav",
+                "start": "S",
+                "battery_j": uav_battery_j,
+                "max_speed_mps": 16,
+            }
             for i in range(uavs)
         ]
         + [
-            {"id": f"ugv{i + 1}", "type": "ugv", "start": "S", "battery_j": 25_010_000,
-             "max_speed_mps": 4.5, "pads": 2}
+            {
+                "id": f"ugv{i + 1}",
+                "type": "ugv",
+                "start": "S",
+                "battery_j": 25_010_000,
+                "max_speed_mps": 4.5,
+                "pads": 2,
+            }
             for i in range(ugvs)
         ],
         "planner": {"max_horizon_steps": max_horizon},
     }
     if strict:
-        doc["rules"] = {"off_pad_landing": False, "landing_time_s": 30, "landing_energy_j": 7200,
-                        "takeoff_time_s": 6, "takeoff_energy_j": 4000}
+        doc["rules"] = {
+            "off_pad_landing": False,
+            "landing_time_s": 30,
+            "landing_energy_j": 7200,
+            "takeoff_time_s": 6,
+            "takeoff_energy_j": 4000,
+        }
     return parse_fleet(doc, f"gen-{seed}")

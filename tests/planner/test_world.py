@@ -1,5 +1,6 @@
 """Road network: sampling of task sites and along-road paths."""
 
+import itertools
 import math
 from pathlib import Path
 
@@ -34,7 +35,7 @@ def test_sites_on_road_and_close_together(world):
             for s in world.task_sites
             if line.distance(__import__("shapely").geometry.Point(s.x, s.y)) < 1e-6
         )
-        gaps = [b[0] - a[0] for a, b in zip(arm, arm[1:], strict=False)]
+        gaps = [b[0] - a[0] for a, b in itertools.pairwise(arm)]
         assert max(gaps) <= 1200 + 1e-6, road_id
 
 
@@ -45,4 +46,6 @@ def test_path_follows_bends(world):
     line = LineString(path)
     samples = [line.interpolate(f * line.length) for f in (i / 200 for i in range(201))]
     assert max(world.roads.distance_to_road(p.x, p.y) for p in samples) < 1e-6
-    assert world.roads.road_distance((1010, 13400), (6800, 19090)) == pytest.approx(7610 + 10130, rel=0.01)
+    assert world.roads.road_distance((1010, 13400), (6800, 19090)) == pytest.approx(
+        7610 + 10130, rel=0.01
+    )

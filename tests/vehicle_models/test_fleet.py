@@ -28,7 +28,9 @@ def test_default_connections_follow_sitl():
     """Vehicle i gets tcp:127.0.0.1:5760 + 10 i and system id i + 1."""
     cfg = load_fleet(ROOT / "configs/fleet.yaml")
     assert [cfg.connection(v) for v in cfg.vehicles] == [
-        "tcp:127.0.0.1:5760", "tcp:127.0.0.1:5770", "tcp:127.0.0.1:5780"
+        "tcp:127.0.0.1:5760",
+        "tcp:127.0.0.1:5770",
+        "tcp:127.0.0.1:5780",
     ]
     assert [cfg.system_id(v) for v in cfg.vehicles] == [1, 2, 3]
 
