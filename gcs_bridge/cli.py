@@ -23,9 +23,11 @@ from rich.table import Table
 
 from planner.errors import InfeasibleError, PlanningError, SolverTimeout, VerificationFailed
 from planner.iterative import IterativeResult, UnknownSolver, iterative_plan, make_solvers
+from planner.plan import Plan
 from planner.problem import PlanningProblem
 from planner.sampling import build_sampled_system
 from planner.solvers import Budget
+from planner.verify import VerificationReport, verify
 from vehicle_models.fleet import FleetConfig, FleetConfigError, load_fleet
 
 __all__ = ["main"]
@@ -56,6 +58,19 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--out", type=Path, required=True, help="plan file to write (JSON)")
     plan.add_argument("--plot", type=Path, default=None, help="also draw the plan to this PNG")
     plan.add_argument("--quiet", action="store_true", help="print only errors")
+    sim = sub.add_parser(
+        "simulate",
+        help="shrinking-horizon execution (Algorithm 2) in the continuous model",
+    )
+    sim.add_argument("--fleet", type=Path, required=True, help="fleet file (YAML)")
+    sim.add_argument("--solvers", default=None, help="comma-separated solver chain per step")
+    sim.add_argument("--budget", type=float, default=None, help="compute budget per step, seconds")
+    sim.add_argument(
+        "--step", type=float, default=None, help="execution step, seconds (gamma_step)"
+    )
+    sim.add_argument("--out", type=Path, required=True, help="executed implementation (JSON)")
+    sim.add_argument("--plot", type=Path, default=None, help="also draw it to this PNG")
+    sim.add_argument("--quiet", action="store_true", help="print only errors")
     return ap
 
 
@@ -174,6 +189,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             _pick(console, err),
             args.quiet,
         )
+    if args.command == "simulate":
+        return _run_simulate(args, fleet, console)
     # The main job: plan the mission into a records folder.
     record = args.record or Path("records") / datetime.now().strftime("%Y%m%d-%H%M%S")
     budget = args.budget if args.budget is not None else fleet.planner.compute_budget_s
@@ -189,6 +206,88 @@ def main(argv: Sequence[str] | None = None) -> int:
     if code == EXIT_OK:
         console.print(f"records in {record}")
     return code
+
+
+def _run_simulate(args: argparse.Namespace, fleet: FleetConfig, console: Console) -> int:
+    from rich.progress import Progress
+
+    from planner.horizon import StepRecord, shrinking_horizon
+
+    names = args.solvers.split(",") if args.solvers else list(fleet.planner.solvers)
+    try:
+        chain = make_solvers([n.strip() for n in names if n.strip()])
+    except UnknownSolver as exc:
+        console.print(f"gcs-bridge: --solvers: {exc}", style="red", highlight=False)
+        return EXIT_INPUT
+    budget = args.budget if args.budget is not None else fleet.planner.compute_budget_s
+    step = args.step if args.step is not None else fleet.planner.step_s
+    if budget <= 0 or step <= 0:
+        console.print("gcs-bridge: --budget and --step must be > 0", style="red")
+        return EXIT_INPUT
+    problem = PlanningProblem.from_fleet(fleet)
+    rows: list[StepRecord] = []
+    with Progress(console=console, disable=args.quiet, transient=True) as progress:
+        task = progress.add_task("shrinking horizon", total=len(problem.sites))
+
+        def on_step(rec: StepRecord) -> None:
+            rows.append(rec)
+            progress.update(
+                task,
+                completed=len(problem.sites) - rec.sites_left,
+                description=f"step {rec.step}: {rec.sites_left} sites left, "
+                f"plan {rec.chosen_s / 60:.1f} min to go",
+            )
+
+        try:
+            result = shrinking_horizon(
+                problem, chain, step_s=step, budget_s=budget, on_step=on_step
+            )
+        except PlanningError as exc:
+            console.print(f"gcs-bridge: simulation stopped: {exc}", style="red", highlight=False)
+            return EXIT_TIMEOUT
+    report = verify_plan(result.executed, fleet, problem)
+    if not report.ok:
+        details = "; ".join(v.message for v in report.violations[:3])
+        console.print(f"gcs-bridge: executed plan failed the check: {details}", style="red")
+        return EXIT_UNVERIFIED
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    result.executed.save(args.out)
+    if args.plot is not None:
+        from gcs_bridge.plot import plot_plan
+
+        plot_plan(result.executed, problem.world, args.plot, report=report, fleet=fleet)
+    if not args.quiet:
+        table = Table(title="shrinking-horizon steps", show_edge=False)
+        for col in (
+            "step",
+            "t (min)",
+            "sites left",
+            "incumbent (min)",
+            "new plan (min)",
+            "delta_f",
+            "compute per solver (s)",
+        ):
+            table.add_column(col)
+        for r in rows:
+            table.add_row(
+                str(r.step),
+                f"{r.t_s / 60:.0f}",
+                str(r.sites_left),
+                "-" if r.incumbent_s is None else f"{r.incumbent_s / 60:.1f}",
+                "-" if r.planned_s is None else f"{r.planned_s / 60:.1f}",
+                "-" if r.delta_f is None else f"{r.delta_f:.3f}",
+                " ".join(f"{s.name}={s.compute_s:.1f}" for s in r.solvers),
+            )
+        console.print(table)
+        console.print(
+            f"executed mission time {result.executed.mission_time_s / 60:.1f} min; "
+            f"written to {args.out}" + (f", plot {args.plot}" if args.plot else "")
+        )
+    return EXIT_OK
+
+
+def verify_plan(plan: Plan, fleet: FleetConfig, problem: PlanningProblem) -> VerificationReport:
+    return verify(plan, fleet, problem.world)
 
 
 def _pick(console: Console, err: Console) -> Console:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from planner.errors import PlanningError, SolverTimeout
 from planner.plan import Plan, SolverRecord
 from planner.problem import PlanningProblem
+from planner.retime import RetimeSolver
 from planner.solvers import Budget, Solver, SolverResult, TdoSolver
 from planner.verify import VerificationReport
 
@@ -25,7 +26,9 @@ class UnknownSolver(ValueError):
     """A solver name in a chain that no solver answers to."""
 
 
-SOLVERS: dict[str, type] = {"tdo": TdoSolver}
+FIRST_SHARE = 0.7  # of the remaining budget for a solver that others follow
+
+SOLVERS: dict[str, type] = {"tdo": TdoSolver, "retime": RetimeSolver}
 
 
 def make_solvers(names: Sequence[str]) -> list[Solver]:
@@ -55,12 +58,17 @@ def iterative_plan(
     best: SolverResult | None = None
     records: list[SolverRecord] = []
     first_error: PlanningError | None = None
-    for solver in solvers:
+    for i, solver in enumerate(solvers):
         if budget.expired():
             break
         t0 = time.monotonic()
+        # Each solver gets the time that is left; one followed by others keeps some of it
+        # for them (once a first plan exists), so the improvement solvers always run.
+        share = budget
+        if i < len(solvers) - 1:
+            share = Budget(t0 + FIRST_SHARE * budget.remaining())
         try:
-            result = solver.solve(problem, budget, best.plan if best else None)
+            result = solver.solve(problem, share, best.plan if best else None)
         except PlanningError as exc:
             records.append(SolverRecord(solver.name, None, time.monotonic() - t0, False))
             first_error = first_error or exc
