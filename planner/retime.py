@@ -23,6 +23,7 @@ milliseconds so rounding never makes a move faster than the limit.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import defaultdict
 from dataclasses import dataclass, field, replace
@@ -92,7 +93,7 @@ def _dock_spans(v: _Vehicle) -> list[tuple[float, float, str]]:
     """(start, end, host) of a UAV's docks on UGVs, and of a final landing on one."""
     spans = []
     pts = v.points
-    for a, b in zip(pts, pts[1:], strict=False):
+    for a, b in itertools.pairwise(pts):
         if a.mode == "dock" and a.host is not None:
             spans.append((a.t, b.t, a.host))
     return spans
@@ -120,7 +121,7 @@ def _build_graph(
     rules = problem.rules
     for v in vehicles.values():
         pts = v.points
-        for i, (a, b) in enumerate(zip(pts, pts[1:], strict=False)):
+        for i, (a, b) in enumerate(itertools.pairwise(pts)):
             w = 0.0
             if a.mode == "move":
                 w = math.dist((a.x, a.y), (b.x, b.y)) / v.vmax
@@ -132,7 +133,7 @@ def _build_graph(
                     w += need_ms.get((v.id, round(a.t, 3)), 0) / 1000.0
             g.edges.append(((v.id, i), (v.id, i + 1), math.ceil(w * 1000.0 - 1e-6)))
         if v.type == "uav":
-            for i, (a, b) in enumerate(zip(pts, pts[1:], strict=False)):
+            for i, (a, b) in enumerate(itertools.pairwise(pts)):
                 if a.mode == "dock" and a.host in ugvs:
                     host = vehicles[a.host]
                     j0 = _index_at(host, a.t)
@@ -187,7 +188,7 @@ def _timelines(
         pts = v.points
         new: list[Breakpoint] = []
         spec = problem.agent(v.id).uav
-        for i, (a, b) in enumerate(zip(pts, pts[1:], strict=False)):
+        for i, (a, b) in enumerate(itertools.pairwise(pts)):
             t0, t1 = tau[(v.id, i)] / 1000.0, tau[(v.id, i + 1)] / 1000.0
             if t1 <= t0:
                 continue
@@ -238,9 +239,9 @@ def _dedupe(points: list[Breakpoint]) -> list[Breakpoint]:
         if out and bp.t <= out[-1].t:
             out[-1] = replace(bp, t=out[-1].t) if bp.mode == "end" else out[-1]
             continue
-        if out and out[-1].mode == bp.mode and out[-1].host == bp.host and bp.mode != "move":
-            if math.dist((out[-1].x, out[-1].y), (bp.x, bp.y)) < 1e-6 or bp.mode == "dock":
-                continue
+        same = out and out[-1].mode == bp.mode and out[-1].host == bp.host and bp.mode != "move"
+        if same and (math.dist((out[-1].x, out[-1].y), (bp.x, bp.y)) < 1e-6 or bp.mode == "dock"):
+            continue
         out.append(bp)
     return out
 
