@@ -37,7 +37,6 @@ from gcs_bridge.mavlink.errors import (
 )
 from gcs_bridge.mavlink.link import (
     DEFAULT_RATES_HZ,
-    Backoff,
     Heartbeat,
     LinkEvent,
     LinkEventKind,
@@ -53,7 +52,7 @@ from gcs_bridge.mavlink.telemetry import (
     TelemetryState,
 )
 from gcs_bridge.mavlink.tlog import TlogWriter
-from gcs_bridge.mavlink.transport import ConnectionSpec, parse_connection
+from gcs_bridge.mavlink.transport import Backoff, ConnectionSpec, parse_connection
 from gcs_bridge.mavlink.vehicle import Vehicle, open_vehicle
 
 __all__ = [

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_bridge.mavlink.errors import CommandRejected, CommandTimeout, LinkLost
-from gcs_bridge.mavlink.link import LinkState, MavlinkLink, Message, Replies
+from gcs_bridge.mavlink.link import LinkState, MavlinkLink
+from gcs_bridge.mavlink.streams import Message, Replies
 
 __all__ = ["CommandAck", "CommandClient", "MavFrame", "MavResult"]
 

@@ -32,15 +32,17 @@ from collections.abc import AsyncIterator, Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType, TracebackType
-from typing import Any, Generic, TypeAlias, TypeVar
+from typing import TypeVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_bridge.mavlink.autopilot import MAV_AUTOPILOT_INVALID, UNKNOWN, Autopilot, autopilot_for
 from gcs_bridge.mavlink.codec import MavlinkCodec
 from gcs_bridge.mavlink.errors import HeartbeatTimeout, LinkLost
+from gcs_bridge.mavlink.streams import Feed, Message, Replies
 from gcs_bridge.mavlink.tlog import TlogWriter
 from gcs_bridge.mavlink.transport import (
+    Backoff,
     ConnectionSpec,
     Transport,
     TransportClosed,
@@ -64,8 +66,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 M = mavlink
-# A decoded pymavlink message; its fields are per-type attributes no type checker can see.
-Message: TypeAlias = Any
 T = TypeVar("T")
 
 # Telemetry the bridge asks for, in Hz of the vehicle's clock (MAV_CMD_SET_MESSAGE_INTERVAL).
@@ -151,87 +151,6 @@ class Heartbeat:
             msg.custom_mode,
             msg.system_status,
         )
-
-
-@dataclass(frozen=True, slots=True)
-class Backoff:
-    """Delay before reconnect attempt n: min(max_s, initial_s * factor**n), minus up to
-    `jitter` of it at random, so a fleet of links does not reconnect in lockstep."""
-
-    initial_s: float = 0.25
-    max_s: float = 8.0
-    factor: float = 2.0
-    jitter: float = 0.5
-
-    def __post_init__(self) -> None:
-        if not (0 < self.initial_s <= self.max_s) or self.factor < 1 or not 0 <= self.jitter < 1:
-            raise ValueError(f"{self}: need 0 < initial_s <= max_s, factor >= 1, 0 <= jitter < 1")
-
-    def delay(self, attempt: int, rng: random.Random) -> float:
-        base = min(self.max_s, self.initial_s * self.factor ** min(attempt, 64))
-        return base * (1.0 - self.jitter * rng.random())
-
-
-class Feed(Generic[T]):
-    """A bounded queue for one consumer; when full, the oldest item goes."""
-
-    _END = object()
-
-    def __init__(self, maxsize: int) -> None:
-        self._queue: asyncio.Queue[object] = asyncio.Queue(maxsize)
-        self.dropped = 0
-
-    def put(self, item: object) -> None:
-        if self._queue.full():
-            self._queue.get_nowait()
-            self.dropped += 1
-            if self.dropped in (1, 100, 10_000):
-                log.warning("a slow consumer lost %d messages", self.dropped)
-        self._queue.put_nowait(item)
-
-    def end(self) -> None:
-        self.put(self._END)
-
-    async def __aiter__(self) -> AsyncIterator[T]:
-        while True:
-            item = await self._queue.get()
-            if item is self._END:
-                return
-            yield item  # type: ignore[misc]
-
-
-class Replies:
-    """Messages of some ids satisfying `match`, queued as they arrive (`MavlinkLink.replies`)."""
-
-    def __init__(
-        self, msg_ids: frozenset[int], match: Callable[[Message], bool], fail_on_loss: bool
-    ) -> None:
-        self.msg_ids = msg_ids
-        self.match = match
-        self.fail_on_loss = fail_on_loss
-        self._queue: asyncio.Queue[Message | BaseException] = asyncio.Queue()
-
-    def offer(self, msg: Message) -> bool:
-        try:
-            if not self.match(msg):
-                return False
-        except Exception:  # a predicate on a field a malformed message lacks
-            log.debug("reply predicate failed on %s", msg, exc_info=True)
-            return False
-        self._queue.put_nowait(msg)
-        return True
-
-    def fail(self, exc: BaseException) -> None:
-        self._queue.put_nowait(exc)
-
-    async def get(self, timeout: float) -> Message:
-        """The next matching message; TimeoutError after `timeout` s, LinkLost if the link is."""
-        async with asyncio.timeout(timeout):
-            item = await self._queue.get()
-        if isinstance(item, BaseException):
-            self._queue.put_nowait(item)
-            raise item
-        return item
 
 
 class MavlinkLink:
@@ -326,7 +245,14 @@ class MavlinkLink:
             self._close_tlog()
             raise
         self._task = asyncio.create_task(self._run(first), name=f"mavlink-link {self.spec}")
+        self._task.add_done_callback(self._task_ended)
         return self
+
+    def _task_ended(self, task: asyncio.Task[None]) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            log.error(
+                "%s: link task failed; the link is down", self.spec, exc_info=task.exception()
+            )
 
     async def __aexit__(
         self,
@@ -338,8 +264,6 @@ class MavlinkLink:
         if task is not None:
             task.cancel()
             await asyncio.wait({task})
-            if not task.cancelled() and task.exception() is not None:
-                log.error("%s: link task failed", self.spec, exc_info=task.exception())
         if self._transport is not None:
             await self._transport.close()
             self._transport = None

@@ -31,7 +31,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_bridge.mavlink.commands import MavFrame
 from gcs_bridge.mavlink.errors import MissionMismatch, MissionRejected, MissionTimeout
-from gcs_bridge.mavlink.link import MavlinkLink, Message, Replies
+from gcs_bridge.mavlink.link import MavlinkLink
+from gcs_bridge.mavlink.streams import Message, Replies
 
 __all__ = ["MissionClient", "MissionItem", "MissionResult"]
 

@@ -23,7 +23,8 @@ from typing import Any, TypeVar
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_bridge.mavlink.autopilot import MAV_AUTOPILOT_INVALID, UNKNOWN, Autopilot, autopilot_for
-from gcs_bridge.mavlink.link import MAV_MODE_FLAG_SAFETY_ARMED, Message
+from gcs_bridge.mavlink.link import MAV_MODE_FLAG_SAFETY_ARMED
+from gcs_bridge.mavlink.streams import Message
 from vehicle_models.geo import LocalFrame
 
 __all__ = ["BatteryState", "ChargeState", "LandedState", "Telemetry", "TelemetryState"]

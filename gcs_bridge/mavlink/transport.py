@@ -18,12 +18,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import random
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
 from gcs_bridge.mavlink.errors import ConnectionStringError, TransportUnavailable
 
 __all__ = [
+    "Backoff",
     "ConnectionSpec",
     "Transport",
     "TransportClosed",
@@ -328,6 +330,25 @@ class SerialTransport:
 
     async def close(self) -> None:
         self._shutdown(None)
+
+
+@dataclass(frozen=True, slots=True)
+class Backoff:
+    """Delay before reconnect attempt n: min(max_s, initial_s * factor**n), minus up to
+    `jitter` of it at random, so a fleet of links does not reconnect in lockstep."""
+
+    initial_s: float = 0.25
+    max_s: float = 8.0
+    factor: float = 2.0
+    jitter: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (0 < self.initial_s <= self.max_s) or self.factor < 1 or not 0 <= self.jitter < 1:
+            raise ValueError(f"{self}: need 0 < initial_s <= max_s, factor >= 1, 0 <= jitter < 1")
+
+    def delay(self, attempt: int, rng: random.Random) -> float:
+        base = min(self.max_s, self.initial_s * self.factor ** min(attempt, 64))
+        return base * (1.0 - self.jitter * rng.random())
 
 
 async def open_transport(spec: ConnectionSpec) -> Transport:

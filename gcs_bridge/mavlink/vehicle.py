@@ -30,8 +30,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs_bridge.mavlink.autopilot import Autopilot
 from gcs_bridge.mavlink.commands import CommandAck, CommandClient, MavFrame
 from gcs_bridge.mavlink.errors import ModeNotSupported
-from gcs_bridge.mavlink.link import Feed, LinkState, MavlinkLink
+from gcs_bridge.mavlink.link import LinkState, MavlinkLink
 from gcs_bridge.mavlink.mission import MissionClient, MissionItem
+from gcs_bridge.mavlink.streams import Feed
 from gcs_bridge.mavlink.telemetry import Telemetry, TelemetryState
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame

@@ -149,20 +149,21 @@ async def test_unsupported_item_is_rejected_with_its_result(mavlink_fleet: Fleet
 def legacy_repeating_server(items_seen: dict[int, Any]) -> Any:
     """A vehicle that asks with MISSION_REQUEST (not _INT), asks twice, and once goes back."""
     script: list[int] = []
+    expected = {"count": 0}
 
     def handler(fake: FakeVehicle, msg: Any) -> None:
         ts, tc = msg.get_srcSystem(), msg.get_srcComponent()
         kind = msg.get_type()
         if kind == "MISSION_COUNT":
             script[:] = [0, 0, 1, 0, 1, 2] if msg.count >= 3 else list(range(msg.count))
-            fake.count = msg.count
+            expected["count"] = msg.count
         elif kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
             items_seen[msg.seq] = msg
         else:
             return
         if script:
             fake.send(M.MAVLink_mission_request_message(ts, tc, script.pop(0), 0))
-        elif len(items_seen) == fake.count:
+        elif len(items_seen) == expected["count"]:
             fake.send(M.MAVLink_mission_ack_message(ts, tc, 0, 0))
 
     return handler

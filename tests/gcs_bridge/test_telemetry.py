@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from typing import Any
 
 import pytest
@@ -126,6 +127,13 @@ async def test_energy_matches_the_mock_world(mavlink_fleet: FleetConfig) -> None
         open_vehicle(mavlink_fleet, "uav1", connection=fleet.connection("uav1")) as uav,
     ):
         capacity = mavlink_fleet.vehicle("uav1").battery_j
+        async with asyncio.timeout(5):
+            async for snapshot in uav.telemetry():
+                assert snapshot.vehicle_id == "uav1"
+                if snapshot.x is not None and snapshot.autopilot == "ArduCopter":
+                    break
+        x0, y0 = mavlink_fleet.start_xy(mavlink_fleet.vehicle("uav1"))
+        assert snapshot.x == pytest.approx(x0, abs=0.5) and snapshot.y == pytest.approx(y0, abs=0.5)
         full = await uav.wait_for(lambda t: t.battery.energy_j is not None, timeout=5)
         assert full.battery.energy_j == pytest.approx(fleet.world.vehicles["uav1"].energy_j, abs=50)
         t = await uav.wait_for(lambda t: t.battery.charge_state is ChargeState.CHARGING, timeout=5)
