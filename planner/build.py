@@ -27,6 +27,7 @@ from planner.discrete import DiscreteTrajectory, UavAction
 from planner.implementation import simulate
 from planner.plan import Breakpoint, Mode, Plan, TaskSitePoint, VehiclePlan
 from planner.sampling import FlightOption, flight_energy
+from vehicle_models.specs import GroundRules, UavSpec
 
 __all__ = ["trajectory_to_plan"]
 
@@ -126,20 +127,14 @@ def _uav_timeline(traj: DiscreteTrajectory, uid: str) -> list[Breakpoint]:
         nxt = s.uav_nodes[steps[k + 1].node]
         belief = st.level * unit
         site = visited.get((uid, k))
-        if st.action is UavAction.FLY:
-            d = math.dist(here, nxt)
-            _, option = flight_energy(spec, p.rules, d, step)
-            out.append(Breakpoint(t0, here[0], here[1], "move", energy_j=belief, site=site))
-            if option is not FlightOption.CRUISE:
-                arrive = t0 + _ceil_ms(d / spec.max_speed_mps)
-                if arrive < t0 + step - 1e-3:
-                    depot = _depot_at(traj, nxt)
-                    if option is FlightOption.DASH_HOVER:
-                        out.append(Breakpoint(arrive, nxt[0], nxt[1], "hover"))
-                    elif depot is not None:
-                        out.append(Breakpoint(arrive, nxt[0], nxt[1], "dock", host=depot))
-                    else:
-                        out.append(Breakpoint(arrive, nxt[0], nxt[1], "landed"))
+        if st.action in (UavAction.FLY, UavAction.SWEEP):
+            path = [here, nxt]
+            if st.action is UavAction.SWEEP:
+                sw = s.sweep(uid, st.node, steps[k + 1].node)
+                if sw is None:
+                    raise ValueError(f"{uid} step {k}: not a sweep of the sampled system")
+                path = [here, *sw.path[1:-1], nxt]
+            out += _flight(path, t0, step, spec, p.rules, traj, belief, site)
         elif st.action is UavAction.DOCK:
             out.append(
                 Breakpoint(t0, here[0], here[1], "dock", host=st.host, energy_j=belief, site=site)
@@ -170,6 +165,45 @@ def _uav_timeline(traj: DiscreteTrajectory, uid: str) -> list[Breakpoint]:
             site=visited.get((uid, traj.horizon)),
         )
     )
+    return out
+
+
+def _flight(
+    path: list[XY],
+    t0: float,
+    step: float,
+    spec: UavSpec,
+    rules: GroundRules,
+    traj: DiscreteTrajectory,
+    belief: float,
+    site: str | None,
+) -> list[Breakpoint]:
+    """One step of flight along `path` in the cheapest way its cost class allows."""
+    legs = [math.dist(a, b) for a, b in itertools.pairwise(path)]
+    d = sum(legs)
+    _, option = flight_energy(spec, rules, d, step)
+    first = Breakpoint(t0, path[0][0], path[0][1], "move", energy_j=belief, site=site)
+    out = [first]
+    t = t0
+    for (x, y), leg in zip(path[1:-1], legs, strict=False):
+        if option is FlightOption.CRUISE:
+            t += step * leg / d
+        else:
+            t += _ceil_ms(leg / spec.max_speed_mps)
+        out.append(Breakpoint(t, x, y, "move"))
+    if option is FlightOption.CRUISE:
+        return out
+    arrive = t + _ceil_ms(legs[-1] / spec.max_speed_mps)
+    if arrive >= t0 + step - 1e-3:
+        return out
+    end = path[-1]
+    depot = _depot_at(traj, end)
+    if option is FlightOption.DASH_HOVER:
+        out.append(Breakpoint(arrive, end[0], end[1], "hover"))
+    elif depot is not None:
+        out.append(Breakpoint(arrive, end[0], end[1], "dock", host=depot))
+    else:
+        out.append(Breakpoint(arrive, end[0], end[1], "landed"))
     return out
 
 

@@ -18,6 +18,7 @@ __all__ = ["DiscreteTrajectory", "UavAction", "UavStep", "UgvStep", "transition_
 
 class UavAction(Enum):
     FLY = "fly"  # to another node within reach, cost by flight class
+    SWEEP = "sweep"  # along the road to another road node, passing the sites between
     STAY = "stay"  # at a depot: charge on a pad; elsewhere: landed (if allowed) or hover
     DOCK = "dock"  # on a UGV for the whole step: rides along and charges
 
@@ -48,6 +49,13 @@ class DiscreteTrajectory:
         """Task site id -> first step at which a vehicle stands on it (key state classes)."""
         s = self.system
         out: dict[str, int] = {}
+        swept: dict[str, int] = {}
+        for uid, steps in self.uav.items():
+            for k, st in enumerate(steps[:-1]):
+                if st.action is UavAction.SWEEP:
+                    sw = s.sweep(uid, st.node, steps[k + 1].node)
+                    for site in sw.covers if sw is not None else ():
+                        swept[site] = min(swept.get(site, k + 1), k + 1)
         for site, node in s.site_node.items():
             road = s.site_road_node.get(site)
             for k in range(self.horizon + 1):
@@ -56,6 +64,8 @@ class DiscreteTrajectory:
                 ):
                     out[site] = k
                     break
+            if site in swept and swept[site] < out.get(site, self.horizon + 1):
+                out[site] = swept[site]
         return out
 
 
@@ -95,6 +105,14 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
                     errors.append(
                         f"{uid} step {k}: flight costs {cost}, level {a.level}->{b.level}"
                     )
+            elif a.action is UavAction.SWEEP:
+                sw = s.sweep(uid, a.node, b.node)
+                if sw is None:
+                    errors.append(f"{uid} step {k}: {a.node}->{b.node} is not a road sweep")
+                    continue
+                cost = lv.class_cost[s.uav_class_of_distance(uid, sw.length_m)]
+                if b.level > a.level - cost:
+                    errors.append(f"{uid} step {k}: sweep costs {cost}, level {a.level}->{b.level}")
             elif a.action is UavAction.STAY:
                 if b.node != a.node:
                     errors.append(f"{uid} step {k}: moved while staying")

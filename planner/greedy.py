@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from planner.discrete import DiscreteTrajectory, UavAction, UavStep, UgvStep, transition_errors
 from planner.errors import InfeasibleError
-from planner.sampling import SampledSystem
+from planner.sampling import SampledSystem, Sweep
 
 __all__ = ["construct_discrete"]
 
@@ -94,7 +95,54 @@ def _energy_to(system: SampledSystem, uav: str, targets: set[int]) -> list[float
 
 
 def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
-    """A feasible trajectory of S_d, or `InfeasibleError` if the greedy rules get stuck."""
+    """The better of two constructive passes (see `construct_pass`)."""
+    first = construct_pass(system)
+    routes = {g: [st.node for st in steps] for g, steps in first.ugv.items()}
+    try:
+        second = construct_pass(system, ugv_routes=routes)
+    except InfeasibleError:
+        return first
+    return second if second.horizon < first.horizon else first
+
+
+def _reach_charging(
+    s: SampledSystem, uav: str, routes: dict[str, list[int]], k_max: int, fallback: list[float]
+) -> list[list[float]]:
+    """R[k][p]: least energy (levels) from node p at step k to a charging depot or a UGV pad.
+
+    The UGVs follow known routes, so a UAV may plan to meet one where it will
+    be (a backward dynamic programme over the steps).
+    """
+    lv = s.uav_levels[uav]
+    n = len(s.uav_nodes)
+    charging = {s.depot_node[d.id] for d in s.problem.world.depots if d.charges_uavs}
+    hosts = [g for g in routes if s.problem.agent(g).ugv.pads > 0]  # type: ignore[union-attr]
+    neigh = s.uav_neighbours[uav]
+    cost = [[lv.class_cost[s.uav_class_of(uav, p, q)] for q in neigh[p]] for p in range(n)]
+    table: list[list[float]] = [list(fallback) for _ in range(k_max + 1)]
+    for k in range(k_max - 1, -1, -1):
+        at_ugv = {s.ugv_to_uav[routes[g][min(k, len(routes[g]) - 1)]] for g in hosts}
+        row, nxt = table[k], table[k + 1]
+        for p in range(n):
+            if p in charging or p in at_ugv:
+                row[p] = 0.0
+                continue
+            best = lv.landed_cost + nxt[p]
+            for q, c in zip(neigh[p], cost[p], strict=True):
+                best = min(best, c + nxt[q])
+            row[p] = min(best, fallback[p])
+    return table
+
+
+def construct_pass(
+    system: SampledSystem, ugv_routes: dict[str, list[int]] | None = None
+) -> DiscreteTrajectory:
+    """A feasible trajectory of S_d, or `InfeasibleError` if the greedy rules get stuck.
+
+    Without `ugv_routes` each UGV drives greedily and UAVs count only on
+    depots to recharge; with them the UGVs follow the routes and UAVs may plan
+    to recharge on a UGV where it will be.
+    """
     s = system
     p = s.problem
     rules = p.rules
@@ -109,8 +157,18 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
     ugvs = [_Ugv(a.id, s.start_node[a.id], s.ugv_levels[a.id].start) for a in p.ugvs]
     paths = {u.id: _paths(s, u.id) for u in uavs}
     to_charge = {u.id: _energy_to(s, u.id, charging_depots) for u in uavs}
-    to_end = {u.id: _energy_to(s, u.id, depot_nodes) for u in uavs}
-    road_of_air = {a: g for g, a in enumerate(s.ugv_to_uav)}
+    reach: dict[str, list[list[float]]] = {}
+    if ugv_routes is not None and ugv_docking:
+        reach = {u.id: _reach_charging(s, u.id, ugv_routes, k_max, to_charge[u.id]) for u in uavs}
+
+    def need_for(uid: str) -> Callable[[int, int], float]:
+        def need(node: int, k_arrive: int) -> float:
+            if uid in reach and k_arrive <= k_max:
+                return reach[uid][k_arrive][node]
+            return to_charge[uid][node]
+
+        return need
+
     remaining = set(s.site_node)
 
     def mark_visited() -> None:
@@ -144,9 +202,15 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
         # UGVs first: their next nodes are where UAVs may dock.
         ugv_next: dict[str, int] = {}
         for g in ugvs:
-            ugv_next[g.id] = _ugv_choice(s, g, remaining, claimed)
+            if ugv_routes is not None:
+                route = ugv_routes[g.id]
+                ugv_next[g.id] = route[min(k + 1, len(route) - 1)]
+            else:
+                ugv_next[g.id] = _ugv_choice(s, g, remaining, claimed)
+        ugv_load = {g.id: 0 for g in ugvs}
         ugv_pay = {g.id: 0 for g in ugvs}
         depot_load: dict[int, int] = {}
+        swept: set[str] = set()
         landing_at: dict[tuple[str, int], int] = {}
         for u in uavs:
             action, nxt, host = _uav_choice(
@@ -155,20 +219,27 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
                 remaining,
                 claimed,
                 paths[u.id],
-                to_charge[u.id],
-                to_end[u.id],
+                need_for(u.id),
+                k,
                 charging_depots,
                 depot_nodes,
                 ugvs if ugv_docking else [],
                 ugv_next,
-                road_of_air,
+                ugv_load,
             )
             lv = s.uav_levels[u.id]
             if action is UavAction.FLY:
                 new_level = u.level - lv.class_cost[s.uav_class_of(u.id, u.node, nxt)]
+            elif action is UavAction.SWEEP:
+                sw = s.sweep(u.id, u.node, nxt)
+                if sw is None:
+                    raise InfeasibleError(f"{u.id}: no sweep {u.node}->{nxt}")
+                new_level = u.level - lv.class_cost[s.uav_class_of_distance(u.id, sw.length_m)]
+                swept.update(sw.covers)
             elif action is UavAction.DOCK:
                 new_level = lv.charged(u.level)
                 ugv_pay[host] += s.ugv_levels[host].pay_per_charge  # type: ignore[index]
+                ugv_load[host] += 1  # type: ignore[index]
             elif u.node in charging_depots:
                 new_level = lv.charged(u.level)
                 depot_load[u.node] = depot_load.get(u.node, 0) + 1
@@ -197,8 +268,44 @@ def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
             node = s.depot_node[d.id]
             if d.uav_pads is not None and depot_load.get(node, 0) > d.uav_pads:
                 raise InfeasibleError(f"depot {d.id} pads overbooked at step {k}")
+        remaining.difference_update(swept)
         mark_visited()
     raise InfeasibleError(f"the constructive rules did not finish within {k_max} steps")
+
+
+def _site_at(s: SampledSystem, node: int) -> str | None:
+    for site, n in s.site_node.items():
+        if n == node:
+            return site
+    return None
+
+
+def _best_sweep(
+    s: SampledSystem,
+    u: _Uav,
+    remaining: set[str],
+    claimed: set[str],
+    need: Callable[[int, int], float],
+    k: int,
+    spare: int,
+) -> Sweep | None:
+    """The affordable sweep from u's node that passes the most unclaimed sites (at least 2)."""
+    lv = s.uav_levels[u.id]
+    best: tuple[tuple[int, float], Sweep] | None = None
+    for sw in s.uav_sweeps[u.id].get(u.node, ()):
+        cost = lv.class_cost[s.uav_class_of_distance(u.id, sw.length_m)]
+        if cost + need(sw.target, k + 1) > spare:
+            continue
+        new = {x for x in sw.covers if x in remaining and x not in claimed}
+        end_site = _site_at(s, sw.target)
+        if end_site is not None and end_site in remaining and end_site not in claimed:
+            new.add(end_site)
+        if len(new) < 2:
+            continue
+        key = (len(new), -sw.length_m)
+        if best is None or key > best[0]:
+            best = (key, sw)
+    return None if best is None else best[1]
 
 
 def _far_from_charging(s: SampledSystem, site: str) -> float:
@@ -233,23 +340,35 @@ def _uav_choice(
     remaining: set[str],
     claimed: set[str],
     paths: tuple[list[list[tuple[int, int]]], list[list[int]]],
-    to_charge: list[float],
-    to_end: list[float],
+    need: Callable[[int, int], float],
+    k: int,
     charging_depots: set[int],
     depot_nodes: set[int],
     ugvs: list[_Ugv],
     ugv_next: dict[str, int],
-    road_of_air: dict[int, int],
+    ugv_load: dict[str, int],
 ) -> tuple[UavAction, int, str | None]:
     lv = s.uav_levels[u.id]
     dist, first = paths
     spare = u.level - lv.reserve
+
+    def free_pad(g: _Ugv) -> bool:
+        return ugv_load[g.id] < s.problem.agent(g.id).ugv.pads  # type: ignore[union-attr]
+
     # Keep charging until the battery is full (the charging table stops gaining).
     if u.charging and lv.charged(u.level) > u.level:
         if u.host is not None:
             return UavAction.DOCK, s.ugv_to_uav[ugv_next[u.host]], u.host
         if u.node in charging_depots:
             return UavAction.STAY, u.node, None
+    # A road sweep from here that passes the most unclaimed sites, if it passes several.
+    sweep = _best_sweep(s, u, remaining, claimed, need, k, spare)
+    if sweep is not None:
+        claimed.update(sweep.covers & remaining)
+        target_site = _site_at(s, sweep.target)
+        if target_site is not None:
+            claimed.add(target_site)
+        return UavAction.SWEEP, sweep.target, None
     # The nearest affordable unclaimed site.
     best: tuple[tuple[float, float], str] | None = None
     for site in remaining:
@@ -259,7 +378,7 @@ def _uav_choice(
         if node == u.node:
             continue
         hops, energy = dist[u.node][node]
-        if energy + to_charge[node] <= spare:
+        if energy + need(node, k + int(hops)) <= spare:
             key = (hops, float(s.uav_dist[u.node, node]))
             if best is None or key < best[0]:
                 best = (key, site)
@@ -275,21 +394,21 @@ def _uav_choice(
             return UavAction.STAY, u.node, None
         goal = min(depot_nodes, key=lambda d: (dist[u.node][d], d))
         return UavAction.FLY, first[u.node][goal], None
-    # Recharge: a UGV arriving within one step with a free pad, else a charging depot.
+    # Recharge: on a UGV standing here, or where one will be, else on a charging depot.
     if lv.charged(u.level) > u.level:
         if u.node in charging_depots:
             return UavAction.STAY, u.node, None
         for g in ugvs:
-            target = s.ugv_to_uav[ugv_next[g.id]]
-            pads = s.problem.agent(g.id).ugv.pads  # type: ignore[union-attr]
-            if pads == 0:
-                continue
-            if target == u.node and u.host == g.id:
-                return UavAction.DOCK, target, g.id
-            if target in s.uav_neighbours[u.id][u.node]:
-                cost = lv.class_cost[s.uav_class_of(u.id, u.node, target)]
-                if cost + to_charge[target] <= spare:
-                    return UavAction.FLY, target, None
+            if s.ugv_to_uav[g.node] == u.node and free_pad(g):
+                return UavAction.DOCK, s.ugv_to_uav[ugv_next[g.id]], g.id
+        options = [(lv.landed_cost + need(u.node, k + 1), UavAction.STAY, u.node)]
+        for q in s.uav_neighbours[u.id][u.node]:
+            c = lv.class_cost[s.uav_class_of(u.id, u.node, q)]
+            options.append((c + need(q, k + 1), UavAction.FLY, q))
+        best_cost, act, q = min(options, key=lambda o: (o[0], o[2]))
+        hovering = act is UavAction.STAY and u.node not in depot_nodes and lv.landed_cost > 0
+        if best_cost <= spare and not hovering:
+            return act, q, None
     goal = min(charging_depots, key=lambda d: (dist[u.node][d], d)) if charging_depots else None
     if goal is None or goal == u.node:
         return UavAction.STAY, u.node, None

@@ -71,28 +71,18 @@ def _cut(vp: VehiclePlan, sim: Simulation, t: float) -> list[Breakpoint]:
 
 
 def shift_plan(plan: Plan, problem: PlanningProblem, t: float, sites_left: Sequence[str]) -> Plan:
-    """The incumbent shifted by t: zeta(gamma) <- zeta(gamma + t), for the sites left."""
+    """The incumbent shifted by t: zeta(gamma) <- zeta(gamma + t), for the sites left.
+
+    Every vehicle keeps its own end; one that had already ended rests where it
+    ended (a UAV on its pad or UGV) and ends again at once.
+    """
     sim = simulate(plan, problem.fleet, problem.world)
-    remaining = max(plan.mission_time_s - t, 1e-3)
-    vehicles = []
+    out = []
     for vp in plan.vehicles:
         pts = _cut(vp, sim, t)
         if pts[-1].mode != "end":
-            last = pts[-1]
-            if last.t >= remaining:
-                remaining = last.t + 1e-3
-        vehicles.append((vp, pts))
-    out = []
-    for vp, pts in vehicles:
-        if pts[-1].mode == "end":
-            if pts[-1].t < remaining:
-                pts = [*pts[:-1], replace(pts[-1], t=remaining)]
-        else:
-            end_src = pts[-1]
-            if end_src.t < remaining - 1e-9:
-                pts = [*pts, replace(end_src, t=remaining, mode="end")]
-            else:
-                pts = [*pts[:-1], replace(end_src, mode="end")]
+            rest = pts[-1]
+            pts = [*pts, replace(rest, t=rest.t + 1e-3, mode="end")]
         energy = sim.energy_at(vp.id, min(t, plan.mission_time_s))
         out.append(VehiclePlan(vp.id, vp.type, energy, tuple(pts)))
     keep = set(sites_left)
@@ -164,7 +154,7 @@ def shrinking_horizon(
         records_k: tuple[SolverRecord, ...] = ()
         compute = 0.0
         try:
-            result = iterative_plan(current, solvers, Budget.seconds(budget_s))
+            result = iterative_plan(current, solvers, Budget.seconds(budget_s), incumbent=shifted)
             new, records_k, compute = result.plan, result.records, result.compute_s
         except PlanningError:
             if shifted is None:

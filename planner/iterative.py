@@ -12,11 +12,12 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from planner.ao import AoSolver
 from planner.errors import PlanningError, SolverTimeout
 from planner.plan import Plan, SolverRecord
 from planner.problem import PlanningProblem
 from planner.retime import RetimeSolver
-from planner.solvers import Budget, Solver, SolverResult, TdoSolver
+from planner.solvers import Budget, Solver, SolverResult, TdoSolver, verified
 from planner.verify import VerificationReport
 
 __all__ = ["IterativeResult", "UnknownSolver", "iterative_plan", "make_solvers"]
@@ -28,7 +29,7 @@ class UnknownSolver(ValueError):
 
 FIRST_SHARE = 0.7  # of the remaining budget for a solver that others follow
 
-SOLVERS: dict[str, type] = {"tdo": TdoSolver, "retime": RetimeSolver}
+SOLVERS: dict[str, type] = {"tdo": TdoSolver, "retime": RetimeSolver, "ao": AoSolver}
 
 
 def make_solvers(names: Sequence[str]) -> list[Solver]:
@@ -51,11 +52,23 @@ class IterativeResult:
 
 
 def iterative_plan(
-    problem: PlanningProblem, solvers: Sequence[Solver], budget: Budget
+    problem: PlanningProblem,
+    solvers: Sequence[Solver],
+    budget: Budget,
+    incumbent: Plan | None = None,
 ) -> IterativeResult:
-    """Run the chain; raise the first solver's error if no solver produced a plan."""
+    """Run the chain; raise the first solver's error if no solver produced a plan.
+
+    A verified `incumbent` (the shifted plan of the previous step, in Algorithm 2)
+    is the starting point: a solver's plan replaces it only if it is no worse.
+    """
     t_start = time.monotonic()
     best: SolverResult | None = None
+    if incumbent is not None:
+        try:
+            best = SolverResult(incumbent, verified(incumbent, problem), {"incumbent": True})
+        except PlanningError:
+            best = None
     records: list[SolverRecord] = []
     first_error: PlanningError | None = None
     for i, solver in enumerate(solvers):

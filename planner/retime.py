@@ -259,10 +259,18 @@ def _charge_needs(
         if spec is None:
             continue
         tl = vp.timeline
-        docks = [i for i, bp in enumerate(tl[:-1]) if bp.mode == "dock"]
-        for n, i in enumerate(docks):
-            t_start, t_end = tl[i].t, tl[i + 1].t
-            leg_end = tl[docks[n + 1]].t if n + 1 < len(docks) else tl[-1].t
+        # A dock span: consecutive dock segments on one host; the next leg runs to the next span.
+        spans: list[tuple[int, int]] = []
+        for i, bp in enumerate(tl[:-1]):
+            if bp.mode != "dock":
+                continue
+            if spans and spans[-1][1] == i and tl[spans[-1][0]].host == bp.host:
+                spans[-1] = (spans[-1][0], i + 1)
+            else:
+                spans.append((i, i + 1))
+        for n, (i, j) in enumerate(spans):
+            t_start, t_end = tl[i].t, tl[j].t
+            leg_end = tl[spans[n + 1][0]].t if n + 1 < len(spans) else tl[-1].t
             e_out = sim.energy_at(vp.id, t_end)
             trace = [e for t, e in sim.energy_trace(vp.id) if t_end <= t <= leg_end]
             low = min([e_out, *trace])

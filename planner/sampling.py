@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from shapely.geometry import MultiPoint, Point
+from shapely.geometry import LineString, MultiPoint, Point
 
 from planner.problem import Agent, PlanningProblem
 from vehicle_models.specs import GroundRules, UavSpec, UgvSpec
@@ -74,6 +74,22 @@ def flight_energy(
         options[FlightOption.DASH_LAND] = spec.power.power_w(vmax) * dash_t
     best = min(options, key=lambda o: options[o])
     return options[best] + overhead, best
+
+
+@dataclass(frozen=True, slots=True)
+class Sweep:
+    """A UAV flight along the road from one road node to another within one step.
+
+    Its implementation follows the road polyline, so it passes every task site
+    on the way: a transition of the key transition classes of those sites
+    (Definition "Key Transition Classes"), where the paper's TDO only counts
+    sites stood on at step boundaries.
+    """
+
+    target: int  # P_a index (= P_g index) of the road node it ends at
+    length_m: float  # along the road
+    path: tuple[XY, ...]
+    covers: frozenset[str]  # task sites strictly between the two ends
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,15 +143,24 @@ class SampledSystem:
     uav_levels: dict[str, UavLevels]
     ugv_levels: dict[str, UgvLevels]
     start_node: dict[str, int]  # vehicle id -> P_a index (UAV) or P_g index (UGV)
+    uav_sweeps: dict[str, dict[int, tuple[Sweep, ...]]]  # per UAV: road node -> sweeps from it
 
     def uav_class_of(self, agent_id: str, p: int, q: int) -> int:
         """The flight class of a move p -> q: the first radius that covers the distance."""
-        d = float(self.uav_dist[p, q])
+        return self.uav_class_of_distance(agent_id, float(self.uav_dist[p, q]))
+
+    def uav_class_of_distance(self, agent_id: str, d: float) -> int:
         radii = self.uav_levels[agent_id].class_radius_m
         for j, r in enumerate(radii):
             if d <= r + 1e-6:
                 return j
-        raise ValueError(f"move {p}->{q} ({d:.0f} m) is beyond {agent_id}'s reach")
+        raise ValueError(f"a {d:.0f} m flight is beyond {agent_id}'s reach")
+
+    def sweep(self, agent_id: str, p: int, q: int) -> Sweep | None:
+        for sw in self.uav_sweeps[agent_id].get(p, ()):
+            if sw.target == q:
+                return sw
+        return None
 
 
 def triangular_grid(
@@ -293,6 +318,15 @@ def build_sampled_system(
             for q in ugv_neighbours[agent.id][p]
         }
 
+    sweeps = _sweeps(problem, road, road_dist, site_road_node)
+    uav_sweeps = {
+        agent.id: {
+            i: tuple(sw for sw in options if sw.length_m <= _uav_spec(agent).max_speed_mps * step)
+            for i, options in sweeps.items()
+        }
+        for agent in problem.uavs
+    }
+
     start_node: dict[str, int] = {}
     for v in problem.start.vehicles:
         nodes = air if v.type == "uav" else road
@@ -318,7 +352,43 @@ def build_sampled_system(
         uav_levels=uav_levels,
         ugv_levels=ugv_levels,
         start_node=start_node,
+        uav_sweeps=uav_sweeps,
     )
+
+
+def _sweeps(
+    problem: PlanningProblem,
+    road: list[XY],
+    road_dist: np.ndarray,
+    site_road_node: dict[str, int],
+) -> dict[int, tuple[Sweep, ...]]:
+    """Road flights worth having: those that pass at least one task site between their ends."""
+    reach = max((a.max_speed_mps for a in problem.uavs), default=0.0) * problem.settings.time_step_s
+    roads = problem.world.roads
+    radius = problem.world.visit_radius_m
+    on_road = {site: road[i] for site, i in site_road_node.items()}
+    out: dict[int, tuple[Sweep, ...]] = {}
+    all_paths = roads.paths_between(road, reach + 1e-6)
+    for i in range(len(road)):
+        options = []
+        for j in range(len(road)):
+            if j == i or road_dist[i, j] > reach + 1e-6 or (i, j) not in all_paths:
+                continue
+            path = tuple(all_paths[(i, j)])
+            line = LineString(path) if len(path) > 1 else None
+            if line is None:
+                continue
+            covers = frozenset(
+                site
+                for site, xy in on_road.items()
+                if math.dist(xy, road[i]) > _SAME_M
+                and math.dist(xy, road[j]) > _SAME_M
+                and line.distance(Point(xy)) <= radius
+            )
+            if covers:
+                options.append(Sweep(j, float(road_dist[i, j]), path, covers))
+        out[i] = tuple(options)
+    return out
 
 
 def _uav_spec(agent: Agent) -> UavSpec:

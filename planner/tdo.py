@@ -46,7 +46,7 @@ import z3
 
 from planner.discrete import DiscreteTrajectory, UavAction, UavStep, UgvStep
 from planner.errors import InfeasibleError, SolverTimeout
-from planner.sampling import SampledSystem
+from planner.sampling import SampledSystem, Sweep
 
 __all__ = ["TdoCheck", "TdoResult", "solve_tdo"]
 
@@ -137,7 +137,12 @@ class _Model:
         self.charging_depots = {system.depot_node[d.id] for d in p.world.depots if d.charges_uavs}
         self.depot_nodes = set(system.depot_node.values())
         self.built = -1
+        self.sweep: dict[str, list[z3.BoolRef]] = {u: [] for u in self.uavs}
+        self.sweep_edges: dict[str, list[list[tuple[int, Sweep, z3.BoolRef]]]] = {
+            u: [] for u in self.uavs
+        }
         self._add_boundary(0)
+        self._visit_rule(0)
         self._stop_rule(0)
         self._initial()
 
@@ -165,12 +170,21 @@ class _Model:
         if k > 0:
             add(_implies(self.running[k], self.running[k - 1]))
         for site in self.vis:
-            v = z3.Bool(f"vis_{site}_{k}")
-            here = self._at_site(site, k)
-            prev = self.vis[site][k - 1] if k > 0 else z3.BoolVal(False)
-            self.vis[site].append(v)
-            add(_implies(v, _or(prev, here)))
+            self.vis[site].append(z3.Bool(f"vis_{site}_{k}"))
         self.built = k
+
+    def _visit_rule(self, k: int) -> None:
+        """vis(s, k): site s stood on at a boundary <= k, or swept along in a step before k."""
+        swept: dict[str, list[z3.BoolRef]] = {}
+        if k > 0:
+            for u in self.uavs:
+                for _, sw, lit in self.sweep_edges[u][k - 1]:
+                    for site in sw.covers:
+                        swept.setdefault(site, []).append(lit)
+        for site, lits in self.vis.items():
+            prev = lits[k - 1] if k > 0 else z3.BoolVal(False)
+            reasons = [prev, self._at_site(site, k), *swept.get(site, [])]
+            self.solver.add(_implies(lits[k], _or(reasons)))
 
     def _stop_rule(self, k: int) -> None:
         """Where the plan stops (running_{k-1} and not running_k), every UAV has ended and
@@ -233,14 +247,19 @@ class _Model:
 
     # -- transitions of a step ----------------------------------------------
 
-    def grow_to(self, horizon: int) -> None:
+    def grow_to(self, horizon: int, deadline: float = math.inf) -> bool:
+        """Build boundaries up to `horizon`; False if the deadline came first."""
         while self.built < horizon:
+            if time.monotonic() >= deadline:
+                return False
             k = self.built
             self._add_boundary(k + 1)
             self._add_step(k)
+            self._visit_rule(k + 1)
             self._stop_rule(k + 1)
             if k == 0:
                 self._symmetry_at_step_one()
+        return True
 
     def _add_step(self, k: int) -> None:
         add = self.solver.add
@@ -282,7 +301,10 @@ class _Model:
         lv = s.uav_levels[u]
         fly, stay = self.fly[u][k], self.stay[u][k]
         docks = [self.dock[(u, g)][k] for g in self.ugvs]
-        add(z3.PbEq([(fly, 1), (stay, 1)] + [(d, 1) for d in docks], 1))
+        sweep = z3.Bool(f"sweep_{u}_{k}")
+        self.sweep[u].append(sweep)
+        add(z3.PbEq([(fly, 1), (stay, 1), (sweep, 1)] + [(d, 1) for d in docks], 1))
+        self._sweeps(u, k, run, sweep)
         add(_implies(_not(run), stay))
         b0, b1 = self.b[u][k], self.b[u][k + 1]
         add(_implies(_not(run), b1 == b0))
@@ -325,6 +347,27 @@ class _Model:
                 add(_implies(_and(dock, self.atg[g][k + 1][p]), nxt[a]))
             self._charge(_and(run, dock, _not(self.nocharge[g][k])), b0, b1, lv)
             add(_implies(_and(run, dock, self.nocharge[g][k]), b1 <= b0 - lv.ground_cost))
+
+    def _sweeps(self, u: str, k: int, run: z3.BoolRef, sweep: z3.BoolRef) -> None:
+        """A road sweep i -> j: from road node i at k to j at k + 1, cost by road length."""
+        add = self.solver.add
+        s = self.sys
+        lv = s.uav_levels[u]
+        here, nxt = self.at[u][k], self.at[u][k + 1]
+        b0, b1 = self.b[u][k], self.b[u][k + 1]
+        edges: list[tuple[int, Sweep, z3.BoolRef]] = []
+        for p in range(self.n_air):
+            options = s.uav_sweeps[u].get(p, ()) if p < self.n_road else ()
+            lits = []
+            for sw in options:
+                e = z3.Bool(f"sw_{u}_{k}_{p}_{sw.target}")
+                lits.append(e)
+                edges.append((p, sw, e))
+                cost = lv.class_cost[s.uav_class_of_distance(u, sw.length_m)]
+                add(_implies(e, _and(sweep, here[p], nxt[sw.target])))
+                add(_implies(_and(run, e), b1 <= b0 - cost))
+            add(_implies(_and(sweep, here[p]), _or(lits)))
+        self.sweep_edges[u].append(edges)
 
     def _charge(self, guard: z3.BoolRef, b0: z3.ArithRef, b1: z3.ArithRef, lv: object) -> None:
         """b1 <= table[b0], the exact floor of one charging step (Eq. aircharge)."""
@@ -412,9 +455,10 @@ class _Model:
                     ]
                     add(_implies(_and(d[k - 1], _not(d[k])), _not(_or(prev_fast))))
 
-    def warm_start(self, traj: DiscreteTrajectory) -> None:
+    def warm_start(self, traj: DiscreteTrajectory, deadline: float = math.inf) -> bool:
         """Hint Z3's phases with a known trajectory (`Solver.set_initial_value`)."""
-        self.grow_to(traj.horizon + 1)
+        if not self.grow_to(traj.horizon + 1, deadline):
+            return False
         hint = self.solver.set_initial_value
         s = self.sys
         for k in range(self.built + 1):
@@ -428,6 +472,10 @@ class _Model:
                 if k < self.built:
                     act = st.action if k < traj.horizon else UavAction.STAY
                     hint(self.fly[u][k], act is UavAction.FLY)
+                    hint(self.sweep[u][k], act is UavAction.SWEEP)
+                    nxt_node = traj.uav[u][min(k + 1, traj.horizon)].node
+                    for p_, sw, e in self.sweep_edges[u][k]:
+                        hint(e, act is UavAction.SWEEP and p_ == st.node and sw.target == nxt_node)
                     hint(self.stay[u][k], act is UavAction.STAY)
                     for g in self.ugvs:
                         hint(self.dock[(u, g)][k], act is UavAction.DOCK and st.host == g)
@@ -443,11 +491,13 @@ class _Model:
             for k, v in enumerate(lits):
                 hint(v, site in visited and visited[site] <= k)
         del s
+        return True
 
     # -- solving ---------------------------------------------------------------
 
     def check(self, horizon: int, timeout_s: float) -> str:
-        self.grow_to(horizon)
+        if not self.grow_to(horizon, time.monotonic() + timeout_s):
+            return "unknown"
         self.solver.set("timeout", max(1, int(timeout_s * 1000)))
         return str(self.solver.check(_not(self.running[horizon])))
 
@@ -477,6 +527,8 @@ class _Model:
                 if k < stop:
                     if z3.is_true(m.eval(self.fly[u][k], model_completion=True)):
                         action = UavAction.FLY
+                    elif z3.is_true(m.eval(self.sweep[u][k], model_completion=True)):
+                        action = UavAction.SWEEP
                     elif z3.is_true(m.eval(self.stay[u][k], model_completion=True)):
                         action = UavAction.STAY
                     else:
@@ -567,8 +619,9 @@ def solve_tdo(
     k_max = max_horizon or system.problem.settings.max_horizon_steps
     model = _Model(system, seed=seed)
     checks: list[TdoCheck] = []
-    if warm is not None:
-        model.warm_start(warm)
+    if warm is not None and not model.warm_start(warm, deadline):
+        # Building the model took the whole budget: the warm start is the answer.
+        return TdoResult(trajectory=warm, horizon=warm.horizon, proven_optimal=False)
 
     def run(k: int, share: float) -> str:
         left = deadline - time.monotonic()

@@ -119,6 +119,22 @@ class RoadNetwork:
             out.append([float(lengths.get(j, math.inf)) for j in keys])
         return out
 
+    def paths_between(
+        self, points: Sequence[XY], max_length: float
+    ) -> dict[tuple[int, int], list[XY]]:
+        """Along-road polylines between every pair of `points` no longer than `max_length`."""
+        g = self._graph.copy()
+        keys = [self._attach(g, p) for p in points]
+        index = {k: i for i, k in enumerate(keys)}
+        out: dict[tuple[int, int], list[XY]] = {}
+        for i, k in enumerate(keys):
+            _, paths = nx.single_source_dijkstra(g, k, cutoff=max_length, weight="weight")
+            for node, path in paths.items():
+                j = index.get(node)
+                if j is not None and j != i:
+                    out[(i, j)] = [(float(x), float(y)) for x, y in path]
+        return out
+
 
 @dataclass(frozen=True)
 class World:

@@ -50,7 +50,7 @@ def test_shifted_incumbent_stays_feasible(corridor):
     left = [s.id for s in problem.sites if sim.visit_times.get(s.id, 1e9) > 300]
     shifted = shift_plan(tdo, problem, 300.0, left)
     assert verify(shifted, problem.fleet, problem.world).ok
-    assert shifted.mission_time_s == pytest.approx(tdo.mission_time_s - 300, abs=1e-3)
+    assert shifted.mission_time_s <= tdo.mission_time_s - 300 + 1e-3
 
 
 def test_chain_keeps_best(corridor):
