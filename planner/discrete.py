@@ -13,7 +13,15 @@ from enum import Enum
 
 from planner.sampling import SampledSystem
 
-__all__ = ["DiscreteTrajectory", "UavAction", "UavStep", "UgvStep", "transition_errors"]
+__all__ = [
+    "DiscreteTrajectory",
+    "UavAction",
+    "UavStep",
+    "UgvStep",
+    "airborne",
+    "on_ground",
+    "transition_errors",
+]
 
 
 class UavAction(Enum):
@@ -76,6 +84,20 @@ def _depot_at(system: SampledSystem, node: int) -> str | None:
     return None
 
 
+def on_ground(system: SampledSystem, step: UavStep) -> bool:
+    """A step spent on the ground: docked, on a depot, or landed off-pad where allowed."""
+    if step.action is UavAction.DOCK:
+        return True
+    if step.action is UavAction.STAY:
+        return _depot_at(system, step.node) is not None or system.problem.rules.off_pad_landing
+    return False
+
+
+def airborne(system: SampledSystem, step: UavStep) -> bool:
+    """A step in the air: a flight, a sweep, or a hover."""
+    return step.action is not None and not on_ground(system, step)
+
+
 def transition_errors(traj: DiscreteTrajectory) -> list[str]:
     """Every way `traj` leaves T_d (empty: it is an execution trajectory of S_d)."""
     s = traj.system
@@ -92,6 +114,9 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
             errors.append(f"{uid}: does not start at its start node/level")
         for k in range(k_max):
             a, b = steps[k], steps[k + 1]
+            # A ground step that the next step takes off from pays the take-off (its last
+            # seconds in the continuous model).
+            takeoff = lv.takeoff_cost if on_ground(s, a) and airborne(s, b) else 0
             if b.level < lv.reserve or b.level > lv.levels:
                 errors.append(
                     f"{uid} step {k}: level {b.level} outside [{lv.reserve}, {lv.levels}]"
@@ -120,10 +145,10 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
                 if depot in charging_depots:
                     limit = lv.charged(a.level)
                 elif depot is not None:
-                    limit = a.level - lv.ground_cost
+                    limit = a.level
                 else:
                     limit = a.level - lv.landed_cost
-                if b.level > limit:
+                if b.level > limit - takeoff:
                     errors.append(f"{uid} step {k}: level {a.level}->{b.level} while staying")
             elif a.action is UavAction.DOCK:
                 host = traj.ugv.get(a.host or "")
@@ -132,7 +157,7 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
                     continue
                 if s.ugv_to_uav[host[k].node] != a.node or s.ugv_to_uav[host[k + 1].node] != b.node:
                     errors.append(f"{uid} step {k}: not with its host {a.host}")
-                if b.level > lv.charged(a.level):
+                if b.level > lv.charged(a.level) - takeoff:
                     errors.append(f"{uid} step {k}: gained more than a charging step")
             else:
                 errors.append(f"{uid} step {k}: no action")

@@ -18,7 +18,14 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from planner.discrete import DiscreteTrajectory, UavAction, UavStep, UgvStep, transition_errors
+from planner.discrete import (
+    DiscreteTrajectory,
+    UavAction,
+    UavStep,
+    UgvStep,
+    on_ground,
+    transition_errors,
+)
 from planner.errors import InfeasibleError
 from planner.sampling import SampledSystem, Sweep
 
@@ -32,6 +39,7 @@ class _Uav:
     level: int
     host: str | None = None  # UGV it is docked on
     charging: bool = False
+    on_ground: bool = False  # the last step was spent on the ground
     steps: list[UavStep] = field(default_factory=list)
 
 
@@ -156,7 +164,9 @@ def construct_pass(
     uavs = [_Uav(a.id, s.start_node[a.id], s.uav_levels[a.id].start) for a in p.uavs]
     ugvs = [_Ugv(a.id, s.start_node[a.id], s.ugv_levels[a.id].start) for a in p.ugvs]
     paths = {u.id: _paths(s, u.id) for u in uavs}
-    to_charge = {u.id: _energy_to(s, u.id, charging_depots) for u in uavs}
+    # Safe places: a charging depot, or any depot to end on (a UAV that lands on a depot that
+    # does not charge has finished its work there).
+    to_charge = {u.id: _energy_to(s, u.id, depot_nodes) for u in uavs}
     reach: dict[str, list[list[float]]] = {}
     if ugv_routes is not None and ugv_docking:
         reach = {u.id: _reach_charging(s, u.id, ugv_routes, k_max, to_charge[u.id]) for u in uavs}
@@ -213,6 +223,12 @@ def construct_pass(
         swept: set[str] = set()
         landing_at: dict[tuple[str, int], int] = {}
         for u in uavs:
+            lv = s.uav_levels[u.id]
+            # Taking off from a ground step costs that step the take-off energy: decide with
+            # it deducted, and keep it deducted if the choice is airborne.
+            on_pad_level = u.level
+            if u.on_ground and lv.takeoff_cost:
+                u.level -= lv.takeoff_cost
             action, nxt, host = _uav_choice(
                 s,
                 u,
@@ -227,7 +243,10 @@ def construct_pass(
                 ugv_next,
                 ugv_load,
             )
-            lv = s.uav_levels[u.id]
+            if on_ground(s, UavStep(u.node, u.level, action, host)):
+                u.level = on_pad_level
+            elif u.level < lv.reserve:
+                raise InfeasibleError(f"{u.id} cannot afford its take-off at step {k}")
             if action is UavAction.FLY:
                 new_level = u.level - lv.class_cost[s.uav_class_of(u.id, u.node, nxt)]
             elif action is UavAction.SWEEP:
@@ -244,7 +263,7 @@ def construct_pass(
                 new_level = lv.charged(u.level)
                 depot_load[u.node] = depot_load.get(u.node, 0) + 1
             elif u.node in depot_nodes:
-                new_level = u.level - lv.ground_cost
+                new_level = u.level
             else:
                 new_level = u.level - lv.landed_cost
             if new_level < lv.reserve:
@@ -253,6 +272,7 @@ def construct_pass(
             u.node, u.level = nxt, new_level
             u.host = host
             u.charging = action is not UavAction.FLY and new_level > u.steps[-1].level
+            u.on_ground = on_ground(s, u.steps[-1])
             landing_at[(u.id, k)] = nxt
         for g in ugvs:
             lv_g = s.ugv_levels[g.id]
@@ -409,7 +429,9 @@ def _uav_choice(
         hovering = act is UavAction.STAY and u.node not in depot_nodes and lv.landed_cost > 0
         if best_cost <= spare and not hovering:
             return act, q, None
-    goal = min(charging_depots, key=lambda d: (dist[u.node][d], d)) if charging_depots else None
+    reachable = [d for d in charging_depots if dist[u.node][d][1] <= spare]
+    goal = min(reachable, key=lambda d: (dist[u.node][d], d)) if reachable else None
     if goal is None or goal == u.node:
+        # On a depot that does not charge, with no charge in reach: its work ends here.
         return UavAction.STAY, u.node, None
     return UavAction.FLY, first[u.node][goal], None

@@ -64,14 +64,17 @@ def flight_energy(
     vmax = spec.max_speed_mps
     d = max(0.0, distance_m)
     dash_t = d / vmax
-    overhead = rules.landing_energy_j + rules.takeoff_energy_j
+    # A flight that ends in the air lands at the start of the next (ground) step, whose
+    # first instant already carries the landing energy; the take-off is paid by the ground
+    # step it ends. Dashing and landing inside the step pays both.
+    overhead = rules.landing_energy_j
     options = {
         FlightOption.CRUISE: spec.power.power_w(d / step_s) * step_s,
         FlightOption.DASH_HOVER: spec.power.power_w(vmax) * dash_t
         + spec.power.hover_w() * (step_s - dash_t),
     }
     if rules.off_pad_landing and dash_t + rules.landing_time_s + rules.takeoff_time_s <= step_s:
-        options[FlightOption.DASH_LAND] = spec.power.power_w(vmax) * dash_t
+        options[FlightOption.DASH_LAND] = spec.power.power_w(vmax) * dash_t + rules.takeoff_energy_j
     best = min(options, key=lambda o: options[o])
     return options[best] + overhead, best
 
@@ -103,8 +106,8 @@ class UavLevels:
     class_radius_m: tuple[float, ...]  # flight classes: distance up to radius[j]
     class_cost: tuple[int, ...]  # levels a flight step of class j costs (ceil)
     hover_cost: int  # a stationary step in the air (ceil Pe_a(0) gamma_d)
-    ground_cost: int  # a step on the ground that does not charge: a take-off may end it
-    landed_cost: int  # a stationary step off-pad: landed (ground_cost) or hovering if not allowed
+    takeoff_cost: int  # paid by a ground step that the next step takes off from
+    landed_cost: int  # a stationary step off-pad: landed (0) or hovering if not allowed
     charge_gain: int  # levels gained per charging step in the linear part (floor)
     charge_table: tuple[int, ...]  # level after one charging step from level b (floor, exact)
 
@@ -424,24 +427,16 @@ def _uav_levels(
         costs.append(math.ceil(worst / unit - 1e-9))
         lo = r
     hover = math.ceil(spec.hover_energy(step) / unit - 1e-9)
-    # The continuous model pays a take-off at the end of the ground segment it ends, so
-    # every ground step of the discrete model pays one (it cannot tell which step ends).
-    ground = math.ceil(rules.takeoff_energy_j / unit - 1e-9)
-    landed = ground if rules.off_pad_landing else hover
+    # The continuous model pays a take-off at the end of the ground segment it ends: the
+    # discrete model charges it to a ground step whose next step is airborne.
+    takeoff = math.ceil(rules.takeoff_energy_j / unit - 1e-9)
+    landed = 0 if rules.off_pad_landing else hover
     t_charge = charge_time_per_step(rules, step)
     table = tuple(
-        max(
-            0,
-            min(
-                n,
-                math.floor(
-                    (spec.charged(b * unit, t_charge) - rules.takeoff_energy_j) / unit + 1e-9
-                ),
-            ),
-        )
-        for b in range(n + 1)
+        min(n, math.floor(spec.charged(b * unit, t_charge) / unit + 1e-9)) for b in range(n + 1)
     )
-    gain = math.floor((spec.charge.power_w * t_charge - rules.takeoff_energy_j) / unit + 1e-9)
+    gain = math.floor(spec.charge.power_w * t_charge / unit + 1e-9)
+
     state = problem.start.vehicle(agent.id)
     return UavLevels(
         levels=n,
@@ -451,7 +446,7 @@ def _uav_levels(
         class_radius_m=radii,
         class_cost=tuple(costs),
         hover_cost=hover,
-        ground_cost=ground,
+        takeoff_cost=takeoff,
         landed_cost=landed,
         charge_gain=gain,
         charge_table=table,

@@ -138,6 +138,8 @@ class _Model:
         self.depot_nodes = set(system.depot_node.values())
         self.built = -1
         self.sweep: dict[str, list[z3.BoolRef]] = {u: [] for u in self.uavs}
+        self.grounds: dict[str, list[list[tuple[z3.BoolRef, bool]]]] = {u: [] for u in self.uavs}
+        self.ground: dict[str, list[z3.BoolRef]] = {u: [] for u in self.uavs}
         self.sweep_edges: dict[str, list[list[tuple[int, Sweep, z3.BoolRef]]]] = {
             u: [] for u in self.uavs
         }
@@ -333,20 +335,41 @@ class _Model:
         at_depot = (
             _or([here[d] for d in self.depot_nodes]) if self.depot_nodes else z3.BoolVal(False)
         )
+        grounds: list[tuple[z3.BoolRef, bool]] = []  # (guard, charges) of this step's ground modes
         for d in self.depot_nodes:
+            guard = _and(run, stay, here[d])
             if d in self.charging_depots:
-                self._charge(_and(run, stay, here[d]), b0, b1, lv)
+                self._charge(guard, b0, b1, lv)
             else:
-                add(_implies(_and(run, stay, here[d]), b1 <= b0 - lv.ground_cost))
-        add(_implies(_and(run, stay, _not(at_depot)), b1 <= b0 - lv.landed_cost))
+                add(_implies(guard, b1 <= b0))
+            grounds.append((guard, d in self.charging_depots))
+        off_depot = _and(run, stay, _not(at_depot))
+        add(_implies(off_depot, b1 <= b0 - lv.landed_cost))
+        if s.problem.rules.off_pad_landing:
+            grounds.append((off_depot, False))
         # Docked on UGV g: with it at both ends of the step; charges unless the UGV is too fast.
         for g, dock in zip(self.ugvs, docks, strict=True):
             for p in range(self.n_road):
                 a = s.ugv_to_uav[p]
                 add(_implies(_and(dock, self.atg[g][k][p]), here[a]))
                 add(_implies(_and(dock, self.atg[g][k + 1][p]), nxt[a]))
-            self._charge(_and(run, dock, _not(self.nocharge[g][k])), b0, b1, lv)
-            add(_implies(_and(run, dock, self.nocharge[g][k]), b1 <= b0 - lv.ground_cost))
+            charging = _and(run, dock, _not(self.nocharge[g][k]))
+            self._charge(charging, b0, b1, lv)
+            resting = _and(run, dock, self.nocharge[g][k])
+            add(_implies(resting, b1 <= b0))
+            grounds += [(charging, True), (resting, False)]
+        self.grounds[u].append(grounds)
+        self.ground[u].append(_or([gd for gd, _ in grounds]) if grounds else z3.BoolVal(False))
+        # A ground step the next step takes off from pays the take-off (continuous model:
+        # the take-off window closes the ground segment).
+        if k > 0 and lv.takeoff_cost > 0:
+            up = _and(run, _not(self.ground[u][k]))
+            for guard, charges in self.grounds[u][k - 1]:
+                prev0 = self.b[u][k - 1]
+                if charges:
+                    self._charge(_and(guard, up), prev0, b0, lv, shift=lv.takeoff_cost)
+                else:
+                    add(_implies(_and(guard, up), b0 <= prev0 - lv.takeoff_cost))
 
     def _sweeps(self, u: str, k: int, run: z3.BoolRef, sweep: z3.BoolRef) -> None:
         """A road sweep i -> j: from road node i at k to j at k + 1, cost by road length."""
@@ -369,17 +392,19 @@ class _Model:
             add(_implies(_and(sweep, here[p]), _or(lits)))
         self.sweep_edges[u].append(edges)
 
-    def _charge(self, guard: z3.BoolRef, b0: z3.ArithRef, b1: z3.ArithRef, lv: object) -> None:
-        """b1 <= table[b0], the exact floor of one charging step (Eq. aircharge)."""
+    def _charge(
+        self, guard: z3.BoolRef, b0: z3.ArithRef, b1: z3.ArithRef, lv: object, shift: int = 0
+    ) -> None:
+        """b1 <= table[b0] - shift, the exact floor of one charging step (Eq. aircharge)."""
         table = lv.charge_table  # type: ignore[attr-defined]
         gain = lv.charge_gain  # type: ignore[attr-defined]
         add = self.solver.add
-        add(_implies(guard, b1 <= b0 + gain))
+        add(_implies(guard, b1 <= b0 + gain - shift))
         n = len(table) - 1
         tail = next((b for b in range(n + 1) if table[b] < b + gain), n + 1)
         for b in range(tail, n + 1):
             if b == n or table[b] < table[b + 1]:
-                add(_implies(_and(guard, b0 <= b), b1 <= table[b]))
+                add(_implies(_and(guard, b0 <= b), b1 <= table[b] - shift))
 
     def _ugv_step(self, g: str, k: int, run: z3.BoolRef) -> None:
         add = self.solver.add

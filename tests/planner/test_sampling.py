@@ -9,7 +9,15 @@ from hypothesis import strategies as st
 from shapely.geometry import MultiPoint, Point
 
 from planner.build import trajectory_to_plan
-from planner.discrete import DiscreteTrajectory, UavAction, UavStep, UgvStep, transition_errors
+from planner.discrete import (
+    DiscreteTrajectory,
+    UavAction,
+    UavStep,
+    UgvStep,
+    airborne,
+    on_ground,
+    transition_errors,
+)
 from planner.implementation import simulate
 from planner.problem import PlanningProblem
 from planner.sampling import build_sampled_system
@@ -67,6 +75,7 @@ def _random_trajectory(system, choices):
     depots = {n: d for d, n in system.depot_node.items()}
     uav, ugv = [], []
     docked = False
+    prev_ground = False
     for c in choices:
         gneigh = system.ugv_neighbours[g][gnode]
         g_moving = bool(gneigh) and c % 2 == 0
@@ -81,7 +90,7 @@ def _random_trajectory(system, choices):
                 options.append((UavAction.FLY, q, level - cost))
         stay_level = lv.charged(level) if node in depots else level - lv.landed_cost
         if node in depots and not system.problem.world.depot(depots[node]).charges_uavs:
-            stay_level = level - lv.ground_cost
+            stay_level = level
         if stay_level >= lv.reserve:
             options.append((UavAction.STAY, node, stay_level))
         if colocated and (docked or c % 3 == 0):
@@ -89,6 +98,14 @@ def _random_trajectory(system, choices):
         if not options:
             break
         action, nxt, new_level = options[(c // 7) % len(options)]
+        step = UavStep(node, level, action, g if action is UavAction.DOCK else None)
+        if prev_ground and airborne(system, step):
+            # The ground step before pays this take-off (T_d's cross-step rule).
+            level -= lv.takeoff_cost
+            new_level -= lv.takeoff_cost
+            if level < lv.reserve or new_level < lv.reserve:
+                break
+        prev_ground = on_ground(system, step)
         if action is UavAction.DOCK:
             pay = lvg.pay_per_charge
         cost_g = system.ugv_edge_cost[g][(gnode, gnext)] if g_moving else lvg.wait_cost
