@@ -305,7 +305,8 @@ class _Compressor:
             if z == a:
                 return [(a, "move")]
             # One dock from the first to the last ride sample, then the step off the UGV.
-            return [(a, "dock")] + ([(z, "move")] if e > z else [])
+            ride: list[tuple[int, Mode]] = [(a, "dock")]
+            return ride + ([(z, "move")] if e > z else [])
         still: Mode | None = {
             "air": "hover" if self.vtype == "uav" else None,
             "landed": "landed",

@@ -353,8 +353,10 @@ def _uav_leg_specs(ctx: _Context, vp: VehiclePlan) -> list[_LegSpec]:
     sim, radius = ctx.sim, ctx.fleet.rules.dock_radius_m
     segs = sim.segments(vp.id)
     # A UAV starting on the ground starts where its first ground segment says (on a UGV's pad).
-    place = _start_place(ctx, vp) if not segs or segs[0].mode in AIRBORNE_MODES else None
-    depart, flight = (0.0, []) if not segs or segs[0].mode in AIRBORNE_MODES else (None, None)
+    starts_flying = not segs or segs[0].mode in AIRBORNE_MODES
+    place = _start_place(ctx, vp) if starts_flying else None
+    flight: list[Segment] | None = [] if starts_flying else None
+    depart = 0.0
     specs: list[_LegSpec] = []
     for seg in segs:
         if seg.mode in AIRBORNE_MODES:

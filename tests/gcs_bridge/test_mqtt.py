@@ -16,16 +16,13 @@ import aiomqtt
 import pytest
 
 from gcs_bridge.mqtt import MqttPublisher, NullPublisher, Publisher, parse_broker_url
-from tests.gcs_bridge.mosquitto import Mosquitto, free_port
+from tests.gcs_bridge.mosquitto import Mosquitto, free_port, mosquitto
 
 ROOT = Path(__file__).resolve().parents[2]
 WAIT_S = 10.0
 
 
-@pytest.fixture
-def broker(tmp_path: Path) -> AsyncIterator[Mosquitto]:
-    with Mosquitto(tmp_path) as b:
-        yield b
+broker = mosquitto  # the running-broker fixture, under a name that reads well here
 
 
 class Subscriber:
