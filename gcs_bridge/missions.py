@@ -33,7 +33,9 @@ Semantics chosen where the issue is silent:
   is cut there and starts in the air (no take-off), the UGV's mission starts
   from its planned position at `from_t`.
 * A UGV rendezvous at the UGV's final breakpoint gets no hold: its mission is
-  complete and it is parked there.
+  complete and it is parked there. A hold that would be the mission's last
+  item is followed by a waypoint at the final position, so releasing it
+  completes the mission.
 """
 
 from __future__ import annotations
