@@ -58,7 +58,7 @@ def _merge(points: list[Breakpoint]) -> list[Breakpoint]:
                 stationary
                 and bp.mode == prev.mode
                 and bp.host == prev.host
-                and (same_place or prev.mode == "dock")
+                and same_place
                 and bp.site is None
             ):
                 continue

@@ -29,7 +29,13 @@ from planner.discrete import (
 from planner.errors import InfeasibleError
 from planner.sampling import SampledSystem, Sweep
 
-__all__ = ["construct_discrete"]
+__all__ = [
+    "DEFAULT_STARTS",
+    "GreedyParams",
+    "construct_candidates",
+    "construct_discrete",
+    "construct_pass",
+]
 
 
 @dataclass(slots=True)
@@ -102,12 +108,50 @@ def _energy_to(system: SampledSystem, uav: str, targets: set[int]) -> list[float
     return dist
 
 
-def construct_discrete(system: SampledSystem) -> DiscreteTrajectory:
+@dataclass(frozen=True, slots=True)
+class GreedyParams:
+    """Knobs of the constructive rules; a multi-start tries several."""
+
+    ugv_far_weight: float = 1.0  # how strongly a UGV prefers sites far from charging depots
+    reverse_uavs: bool = False  # which UAV chooses first
+    min_sweep_sites: int = 2  # a sweep must pass at least this many unclaimed sites
+
+
+DEFAULT_STARTS: tuple[GreedyParams, ...] = (
+    GreedyParams(1.0),
+    GreedyParams(2.0),
+    GreedyParams(0.0, reverse_uavs=True, min_sweep_sites=1),
+)
+
+
+def construct_candidates(
+    system: SampledSystem, starts: tuple[GreedyParams, ...] = DEFAULT_STARTS
+) -> list[DiscreteTrajectory]:
+    """Every multi-start's best pass (duplicates removed), shortest horizon first."""
+    seen: set[tuple[object, ...]] = set()
+    out: list[DiscreteTrajectory] = []
+    for params in starts:
+        try:
+            traj = construct_discrete(system, params)
+        except InfeasibleError:
+            continue
+        key = tuple(st.node for steps in traj.uav.values() for st in steps)
+        if key not in seen:
+            seen.add(key)
+            out.append(traj)
+    if not out:
+        raise InfeasibleError("no constructive start found a plan")
+    return sorted(out, key=lambda t: t.horizon)
+
+
+def construct_discrete(
+    system: SampledSystem, params: GreedyParams = GreedyParams()
+) -> DiscreteTrajectory:
     """The better of two constructive passes (see `construct_pass`)."""
-    first = construct_pass(system)
+    first = construct_pass(system, params=params)
     routes = {g: [st.node for st in steps] for g, steps in first.ugv.items()}
     try:
-        second = construct_pass(system, ugv_routes=routes)
+        second = construct_pass(system, ugv_routes=routes, params=params)
     except InfeasibleError:
         return first
     return second if second.horizon < first.horizon else first
@@ -143,7 +187,9 @@ def _reach_charging(
 
 
 def construct_pass(
-    system: SampledSystem, ugv_routes: dict[str, list[int]] | None = None
+    system: SampledSystem,
+    ugv_routes: dict[str, list[int]] | None = None,
+    params: GreedyParams = GreedyParams(),
 ) -> DiscreteTrajectory:
     """A feasible trajectory of S_d, or `InfeasibleError` if the greedy rules get stuck.
 
@@ -162,6 +208,7 @@ def construct_pass(
         rules.ugv_max_speed_docking_mps is None and rules.ugv_max_speed_charging_mps is None
     )
     uavs = [_Uav(a.id, s.start_node[a.id], s.uav_levels[a.id].start) for a in p.uavs]
+    order = list(reversed(uavs)) if params.reverse_uavs else uavs
     ugvs = [_Ugv(a.id, s.start_node[a.id], s.ugv_levels[a.id].start) for a in p.ugvs]
     paths = {u.id: _paths(s, u.id) for u in uavs}
     # Safe places: a charging depot, or any depot to end on (a UAV that lands on a depot that
@@ -216,13 +263,12 @@ def construct_pass(
                 route = ugv_routes[g.id]
                 ugv_next[g.id] = route[min(k + 1, len(route) - 1)]
             else:
-                ugv_next[g.id] = _ugv_choice(s, g, remaining, claimed)
+                ugv_next[g.id] = _ugv_choice(s, g, remaining, claimed, params.ugv_far_weight)
         ugv_load = {g.id: 0 for g in ugvs}
         ugv_pay = {g.id: 0 for g in ugvs}
         depot_load: dict[int, int] = {}
         swept: set[str] = set()
-        landing_at: dict[tuple[str, int], int] = {}
-        for u in uavs:
+        for u in order:
             lv = s.uav_levels[u.id]
             # Taking off from a ground step costs that step the take-off energy: decide with
             # it deducted, and keep it deducted if the choice is airborne.
@@ -242,6 +288,7 @@ def construct_pass(
                 ugvs if ugv_docking else [],
                 ugv_next,
                 ugv_load,
+                params.min_sweep_sites,
             )
             if on_ground(s, UavStep(u.node, u.level, action, host)):
                 u.level = on_pad_level
@@ -273,7 +320,6 @@ def construct_pass(
             u.host = host
             u.charging = action is not UavAction.FLY and new_level > u.steps[-1].level
             u.on_ground = on_ground(s, u.steps[-1])
-            landing_at[(u.id, k)] = nxt
         for g in ugvs:
             lv_g = s.ugv_levels[g.id]
             nxt = ugv_next[g.id]
@@ -308,6 +354,7 @@ def _best_sweep(
     need: Callable[[int, int], float],
     k: int,
     spare: int,
+    min_sites: int = 2,
 ) -> Sweep | None:
     """The affordable sweep from u's node that passes the most unclaimed sites (at least 2)."""
     lv = s.uav_levels[u.id]
@@ -320,7 +367,7 @@ def _best_sweep(
         end_site = _site_at(s, sw.target)
         if end_site is not None and end_site in remaining and end_site not in claimed:
             new.add(end_site)
-        if len(new) < 2:
+        if len(new) < min_sites:
             continue
         key = (len(new), -sw.length_m)
         if best is None or key > best[0]:
@@ -335,11 +382,17 @@ def _far_from_charging(s: SampledSystem, site: str) -> float:
     return float(min(s.uav_dist[s.site_node[site], n] for n in nodes))
 
 
-def _ugv_choice(s: SampledSystem, g: _Ugv, remaining: set[str], claimed: set[str]) -> int:
+def _ugv_choice(
+    s: SampledSystem, g: _Ugv, remaining: set[str], claimed: set[str], far_weight: float = 1.0
+) -> int:
     """The next road node toward the nearest unclaimed road site (by road distance)."""
     # Prefer road sites far from the UAVs' charging depots: UAVs reach the others cheaply.
     targets = [
-        (float(s.ugv_road_dist[g.node, s.site_road_node[site]]) - _far_from_charging(s, site), site)
+        (
+            float(s.ugv_road_dist[g.node, s.site_road_node[site]])
+            - far_weight * _far_from_charging(s, site),
+            site,
+        )
         for site in remaining
         if site in s.site_road_node and site not in claimed
     ]
@@ -367,6 +420,7 @@ def _uav_choice(
     ugvs: list[_Ugv],
     ugv_next: dict[str, int],
     ugv_load: dict[str, int],
+    min_sweep: int = 2,
 ) -> tuple[UavAction, int, str | None]:
     lv = s.uav_levels[u.id]
     dist, first = paths
@@ -382,7 +436,7 @@ def _uav_choice(
         if u.node in charging_depots:
             return UavAction.STAY, u.node, None
     # A road sweep from here that passes the most unclaimed sites, if it passes several.
-    sweep = _best_sweep(s, u, remaining, claimed, need, k, spare)
+    sweep = _best_sweep(s, u, remaining, claimed, need, k, spare, min_sweep)
     if sweep is not None:
         claimed.update(sweep.covers & remaining)
         target_site = _site_at(s, sweep.target)
@@ -429,6 +483,10 @@ def _uav_choice(
         hovering = act is UavAction.STAY and u.node not in depot_nodes and lv.landed_cost > 0
         if best_cost <= spare and not hovering:
             return act, q, None
+    # Nothing to do from here: ride a UGV standing here, it may carry the UAV closer to work.
+    for g in ugvs:
+        if s.ugv_to_uav[g.node] == u.node and free_pad(g) and ugv_next[g.id] != g.node:
+            return UavAction.DOCK, s.ugv_to_uav[ugv_next[g.id]], g.id
     reachable = [d for d in charging_depots if dist[u.node][d][1] <= spare]
     goal = min(reachable, key=lambda d: (dist[u.node][d], d)) if reachable else None
     if goal is None or goal == u.node:

@@ -240,7 +240,7 @@ def _dedupe(points: list[Breakpoint]) -> list[Breakpoint]:
             out[-1] = replace(bp, t=out[-1].t) if bp.mode == "end" else out[-1]
             continue
         same = out and out[-1].mode == bp.mode and out[-1].host == bp.host and bp.mode != "move"
-        if same and (math.dist((out[-1].x, out[-1].y), (bp.x, bp.y)) < 1e-6 or bp.mode == "dock"):
+        if same and math.dist((out[-1].x, out[-1].y), (bp.x, bp.y)) < 1e-6:
             continue
         out.append(bp)
     return out

@@ -14,7 +14,7 @@ from typing import Protocol
 from planner.build import trajectory_to_plan
 from planner.discrete import DiscreteTrajectory
 from planner.errors import InfeasibleError, PlanningError, VerificationFailed
-from planner.greedy import construct_discrete
+from planner.greedy import construct_candidates
 from planner.plan import Plan
 from planner.problem import PlanningProblem
 from planner.sampling import build_sampled_system
@@ -83,7 +83,7 @@ class TdoSolver:
         system = build_sampled_system(problem)
         warm: DiscreteTrajectory | None
         try:
-            warm = construct_discrete(system)
+            warm = construct_candidates(system)[0]
         except InfeasibleError:
             warm = None
         info: dict[str, object] = {}
