@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from planner.ao import AoSolver
+from planner.constructive import ConstructiveSolver
 from planner.errors import PlanningError, SolverTimeout
 from planner.plan import Plan, SolverRecord
 from planner.problem import PlanningProblem
@@ -29,7 +30,12 @@ class UnknownSolver(ValueError):
 
 FIRST_SHARE = 0.7  # of the remaining budget for a solver that others follow
 
-SOLVERS: dict[str, type] = {"tdo": TdoSolver, "retime": RetimeSolver, "ao": AoSolver}
+SOLVERS: dict[str, type] = {
+    "tdo": TdoSolver,
+    "retime": RetimeSolver,
+    "ao": AoSolver,
+    "greedy": ConstructiveSolver,
+}
 
 
 def make_solvers(names: Sequence[str]) -> list[Solver]:
