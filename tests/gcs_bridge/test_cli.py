@@ -10,6 +10,7 @@ import yaml
 from planner.plan import Plan
 from planner.verify import verify
 from planner.world import World
+from tests.planner.scenarios import unreachable_doc
 from vehicle_models.fleet import load_fleet
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -79,17 +80,7 @@ def test_unknown_solver_exit_2(tmp_path):
 
 def test_infeasible_is_nonzero_without_a_file(tmp_path):
     """An infeasible scenario gives a clear message, a non-zero exit and no partial file."""
-    doc = {
-        "scenario": "too-far",
-        "origin": {"lat": 39.5, "lon": -76.7},
-        "map": {"x_max": 30000, "y_max": 30000},
-        "roads": [{"id": "R", "points": [[1000, 1000], [9000, 1000]]}],
-        "depots": [{"id": "S", "x": 1000, "y": 1000}],
-        "vehicles": [
-            {"id": "uav1", "type": "uav", "start": "S", "battery_j": 40000, "max_speed_mps": 16}
-        ],
-        "planner": {"max_horizon_steps": 8, "road_spacing_m": 4000},
-    }
+    doc = unreachable_doc()
     f = tmp_path / "far.yaml"
     f.write_text(yaml.safe_dump(doc))
     out = tmp_path / "p.json"

@@ -68,3 +68,18 @@ def small_fleet(
             "takeoff_energy_j": 4000,
         }
     return parse_fleet(doc, f"gen-{seed}")
+
+
+def unreachable_doc() -> dict:
+    """A lone UAV whose battery cannot reach the far end of its road (no plan exists)."""
+    return {
+        "scenario": "too-far",
+        "origin": {"lat": 39.5, "lon": -76.7},
+        "map": {"x_max": 30000, "y_max": 30000},
+        "roads": [{"id": "R", "points": [[1000, 1000], [9000, 1000]]}],
+        "depots": [{"id": "S", "x": 1000, "y": 1000}],
+        "vehicles": [
+            {"id": "uav1", "type": "uav", "start": "S", "battery_j": 40000, "max_speed_mps": 16}
+        ],
+        "planner": {"max_horizon_steps": 8, "road_spacing_m": 4000},
+    }

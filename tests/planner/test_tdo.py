@@ -13,7 +13,7 @@ from planner.sampling import build_sampled_system
 from planner.solvers import Budget, TdoSolver
 from planner.tdo import solve_tdo
 from planner.verify import verify
-from tests.planner.scenarios import small_fleet
+from tests.planner.scenarios import small_fleet, unreachable_doc
 from vehicle_models.fleet import load_fleet, parse_fleet
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -66,19 +66,7 @@ def test_z3_alone_finds_small_plans():
 
 
 def _unreachable_fleet():
-    """A lone UAV whose battery cannot reach the far end of the road."""
-    doc = {
-        "scenario": "too-far",
-        "origin": {"lat": 39.5, "lon": -76.7},
-        "map": {"x_max": 30000, "y_max": 30000},
-        "roads": [{"id": "R", "points": [[1000, 1000], [9000, 1000]]}],
-        "depots": [{"id": "S", "x": 1000, "y": 1000}],
-        "vehicles": [
-            {"id": "uav1", "type": "uav", "start": "S", "battery_j": 40000, "max_speed_mps": 16}
-        ],
-        "planner": {"max_horizon_steps": 8, "road_spacing_m": 4000},
-    }
-    return parse_fleet(doc)
+    return parse_fleet(unreachable_doc())
 
 
 def test_unreachable_site_is_infeasible():
