@@ -1015,7 +1015,10 @@ def _solve_entry(task: AoTask, seconds: float) -> AoRoute | None:
 
 
 def _put(out: list[Breakpoint], bp: Breakpoint) -> None:
-    if out and bp.t <= out[-1].t + 1e-6:
+    """Append on the millisecond grid of the plan file; a later breakpoint at the same
+    millisecond replaces the earlier one (it describes the segment that follows)."""
+    bp = replace(bp, t=round(bp.t, 3))
+    if out and bp.t <= out[-1].t:
         out[-1] = replace(bp, t=out[-1].t)
     else:
         out.append(bp)
@@ -1064,7 +1067,7 @@ def route_breakpoints(task: AoTask, route: AoRoute) -> list[Breakpoint]:
 
 
 def _ends(timeline: Sequence[Breakpoint], t_end: float, xy: XY, host: str | None):
-    kept = [bp for bp in timeline if bp.t < t_end - 1e-6]
+    kept = [bp for bp in timeline if round(bp.t, 3) < t_end]
     return (*kept, Breakpoint(t_end, xy[0], xy[1], "end", host=host))
 
 

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from planner.ao import AoModel, AoNeedsIncumbent, AoSolver, ao_tasks
 from planner.errors import PlanningError
 from planner.iterative import iterative_plan, make_solvers
+from planner.plan import Plan
 from planner.problem import PlanningProblem
 from planner.solvers import Budget, TdoSolver
 from planner.verify import verify
@@ -52,6 +53,7 @@ def test_corridor_never_worse_and_verified(corridor):
     assert verify(plan, problem.fleet, problem.world).ok
     assert plan.mission_time_s <= incumbent.mission_time_s
     assert all(abs(v.end_time - plan.mission_time_s) < 1e-6 for v in plan.vehicles)
+    assert verify(Plan.loads(plan.dumps()), problem.fleet, problem.world).ok  # the file, too
     gain = incumbent.mission_time_s - plan.mission_time_s
     print(
         f"AO on arl-corridor: {incumbent.mission_time_s:.0f} s -> {plan.mission_time_s:.0f} s "
