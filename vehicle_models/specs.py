@@ -34,6 +34,8 @@ class UavSpec:
 
     def charged(self, energy_j: float, duration_s: float) -> float:
         """Energy after charging for `duration_s` (Eq. aircharge integrated exactly)."""
+        if energy_j >= self.capacity_j:
+            return energy_j  # nothing to add; never lowered
         return min(self.capacity_j, self.charge.energy_after(energy_j, duration_s))
 
     def time_to_charge(self, from_j: float, to_j: float) -> float:
