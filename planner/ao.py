@@ -1066,8 +1066,15 @@ def route_breakpoints(task: AoTask, route: AoRoute) -> list[Breakpoint]:
     return out
 
 
-def _ends(timeline: Sequence[Breakpoint], t_end: float, xy: XY, host: str | None):
+def _ends(
+    timeline: Sequence[Breakpoint], t_end: float, xy: XY, host: str | None, vtype: str = "uav"
+) -> tuple[Breakpoint, ...]:
     kept = [bp for bp in timeline if round(bp.t, 3) < t_end]
+    if kept and kept[-1].mode == "end":
+        # The vehicle had ended earlier: it rests there until the new mission end.
+        last = kept[-1]
+        rest = "wait" if vtype == "ugv" else ("dock" if last.host else "landed")
+        kept[-1] = replace(last, mode=rest)  # type: ignore[arg-type]
     return (*kept, Breakpoint(t_end, xy[0], xy[1], "end", host=host))
 
 
@@ -1114,7 +1121,7 @@ def assemble(
     vehicles = []
     for vp in incumbent.vehicles:
         if vp.type == "ugv":
-            tl = _ends(vp.timeline, t_end, sim.position_at(vp.id, t_end), None)
+            tl = _ends(vp.timeline, t_end, sim.position_at(vp.id, t_end), None, "ugv")
         elif vp.id in routes:
             last = uav_tl[vp.id][-1]
             host = last.host
