@@ -8,6 +8,7 @@ the budget runs out can be executed.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -22,6 +23,8 @@ from planner.solvers import Budget, Solver, SolverResult, TdoSolver, verified
 from planner.verify import VerificationReport
 
 __all__ = ["IterativeResult", "UnknownSolver", "iterative_plan", "make_solvers"]
+
+log = logging.getLogger(__name__)
 
 
 class UnknownSolver(ValueError):
@@ -91,6 +94,11 @@ def iterative_plan(
         except PlanningError as exc:
             records.append(SolverRecord(solver.name, None, time.monotonic() - t0, False))
             first_error = first_error or exc
+            continue
+        except Exception as exc:  # a faulty solver must not cost the incumbent
+            log.exception("solver %s failed; keeping the incumbent", solver.name)
+            records.append(SolverRecord(solver.name, None, time.monotonic() - t0, False))
+            first_error = first_error or PlanningError(f"{solver.name} failed: {exc}")
             continue
         accepted = best is None or result.objective_s <= best.objective_s
         records.append(
