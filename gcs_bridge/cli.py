@@ -2,10 +2,16 @@
 
     gcs-bridge plan --fleet configs/fleet.yaml --solvers tdo --budget 60 --out plan.json
                     [--plot plan.png]
-    gcs-bridge --fleet configs/fleet.yaml   (plans the mission into records/<timestamp>/)
+    gcs-bridge simulate --fleet configs/fleet.yaml --out executed.json
+    gcs-bridge --fleet configs/fleet.yaml [--speedup N] [--record DIR] [--mqtt URL] [--quiet]
+               [--mock-loss P] [--mock-latency-ms MS] [--budget S]
+
+The bare command flies the mission live over MAVLink (`gcs_bridge.runner`),
+starting the built-in `sitl-mock` when the fleet file's vehicles are the mock.
 
 Exit codes: 0 done, 2 bad input (fleet file, arguments), 3 infeasible,
-4 out of compute time, 5 no plan passed the continuous-model check.
+4 out of compute time, 5 no plan passed the continuous-model check; the live
+bridge: 0 mission complete, 1 unrecoverable error, 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -47,7 +53,20 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--budget", type=float, help="compute budget in seconds (default: the fleet file's)"
     )
-    ap.add_argument("--quiet", action="store_true", help="logs only")
+    ap.add_argument("--quiet", action="store_true", help="logs only (no live table)")
+    ap.add_argument(
+        "--speedup",
+        type=float,
+        help="vehicle time per wall second of the mock the bridge starts "
+        "(default: the fleet file's mock.speedup, else 20)",
+    )
+    ap.add_argument("--mqtt", help="publish to this broker, e.g. mqtt://127.0.0.1:1883")
+    ap.add_argument(
+        "--mock-loss", type=float, default=0.0, help="packet loss of the started mock (0..1)"
+    )
+    ap.add_argument(
+        "--mock-latency-ms", type=float, default=0.0, help="one-way latency of the started mock"
+    )
     sub = ap.add_subparsers(dest="command")
     plan = sub.add_parser("plan", help="compute a verified plan file (uavugv-plan/1)")
     plan.add_argument("--fleet", type=Path, required=True, help="fleet file (YAML)")
@@ -191,21 +210,59 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     if args.command == "simulate":
         return _run_simulate(args, fleet, console)
-    # The main job: plan the mission into a records folder.
+    return _run_live(args, fleet, console, err)
+
+
+def _run_live(args: argparse.Namespace, fleet: FleetConfig, console: Console, err: Console) -> int:
+    """The live bridge; one line at the end says how it ended and where the records are."""
+    import asyncio
+    import signal
+
+    from gcs_bridge.runner import EXIT_INTERRUPTED, BridgeOptions, run_bridge
+
+    problems = []
+    if args.speedup is not None and not args.speedup > 0:
+        problems.append("--speedup: must be > 0")
+    if not 0.0 <= args.mock_loss <= 1.0:
+        problems.append("--mock-loss: must be a probability in [0, 1]")
+    if args.mock_latency_ms < 0:
+        problems.append("--mock-latency-ms: must be >= 0")
+    if args.budget is not None and not args.budget > 0:
+        problems.append("--budget: must be > 0")
+    if problems:
+        err.print(f"gcs-bridge: {problems[0]}", style="red", highlight=False)
+        return EXIT_INPUT
     record = args.record or Path("records") / datetime.now().strftime("%Y%m%d-%H%M%S")
-    budget = args.budget if args.budget is not None else fleet.planner.compute_budget_s
-    code = _run_plan(
-        fleet,
-        list(fleet.planner.solvers),
-        budget,
-        record / "plan.json",
-        record / "plan.png",
-        _pick(console, err),
-        args.quiet,
+    opts = BridgeOptions(
+        fleet_path=args.fleet,
+        fleet=fleet,
+        record=record,
+        speedup=args.speedup,
+        mqtt_url=args.mqtt,
+        quiet=args.quiet,
+        mock_loss=args.mock_loss,
+        mock_latency_ms=args.mock_latency_ms,
+        budget_s=args.budget,
     )
-    if code == EXIT_OK:
-        console.print(f"records in {record}")
-    return code
+    # --quiet: the events as log lines; otherwise the live table shows them.
+    logging.getLogger("gcs_bridge").setLevel(logging.INFO if args.quiet else logging.WARNING)
+
+    async def live() -> int:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        outcome = await run_bridge(opts, stop=stop, console=console)
+        where = f"records in {outcome.record}"
+        out = err if outcome.code not in (EXIT_OK, EXIT_INTERRUPTED) else console
+        out.print(f"gcs-bridge: {outcome.reason}; {where}", highlight=False, soft_wrap=True)
+        return outcome.code
+
+    try:
+        return asyncio.run(live())
+    except KeyboardInterrupt:
+        err.print("gcs-bridge: interrupted", highlight=False)
+        return EXIT_INTERRUPTED
 
 
 def _run_simulate(args: argparse.Namespace, fleet: FleetConfig, console: Console) -> int:

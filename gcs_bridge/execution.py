@@ -1,0 +1,405 @@
+"""Per-vehicle executors: a UAV's legs between dockings, a UGV's mission with its holds.
+
+A UAV leg (issue 5, item 6): wait on the pad until the planned departure (mission
+time) and the planned departure energy (the bridge owns the charge: it watches
+the battery rise), and, taking off from a UGV, until the UGV is parked for it;
+then upload the leg, GUIDED, arm, set the current item to the take-off and
+MISSION_START (ArduCopter switches to AUTO and takes off into the mission).
+The leg ends when the UAV is on the ground again (ArduCopter disarms itself
+after landing), or, for a leg that ends on a UGV, hovering over the rendezvous
+(NAV_LOITER_UNLIM): the bridge lands it with MAV_CMD_NAV_LAND only once the
+UGV is within `RENDEZVOUS_M` and standing still, because a GCS cannot guide a
+landing on a moving target. A UAV that arrives early hovers until the UGV does.
+
+The UGV flies one mission; at each NAV_LOITER_UNLIM hold it waits until the
+UAVs of that rendezvous have landed on it or taken off from it and the
+planned release time has come, then MISSION_SET_CURRENT (as
+MAV_CMD_DO_SET_MISSION_CURRENT) moves it on.
+
+A new plan (`Hub.active` with a higher version) replaces the legs still to
+fly. A UAV in the air whose missions changed gets its new current leg (cut at
+the adoption time, no take-off) uploaded and restarted at item 0; a UGV whose
+mission changed gets it re-uploaded and restarted. `live.py` only adopts a plan
+when no landing or take-off is under way, so these switches happen in plain
+flight or on the ground.
+
+Commands that time out or meet a lost link are retried once the link is back
+(each retry counted); a vehicle that keeps rejecting raises `ExecutionError`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Awaitable, Callable, Sequence
+from typing import TypeVar
+
+from gcs_bridge.hub import ActivePlan, Hub
+from gcs_bridge.mavlink import (
+    CommandRejected,
+    CommandTimeout,
+    LinkLost,
+    MissionError,
+    MissionItem,
+    Telemetry,
+    Vehicle,
+)
+from gcs_bridge.missions import Hold, Leg
+from gcs_bridge.missions import MissionItem as PlannedItem
+
+__all__ = ["ExecutionError", "UavExecutor", "UgvExecutor", "to_wire"]
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+MAV_CMD_DO_SET_MISSION_CURRENT = 224
+RENDEZVOUS_M = 10.0  # the UGV must be this close under a UAV waiting to land on it
+STILL_MPS = 0.3
+AT_POINT_M = 15.0  # a vehicle this close to a hold / loiter point has arrived
+ENERGY_TOL = 0.003  # of capacity: a departure energy reached within this counts as reached
+TAKEOFF_S = 120.0  # vehicle seconds allowed for leaving the ground after MISSION_START
+LANDING_S = 600.0  # vehicle seconds allowed for a commanded landing
+ATTEMPTS = 5
+
+OnUpload = Callable[[str, Sequence[PlannedItem]], None]
+
+
+class ExecutionError(RuntimeError):
+    """A vehicle refused what the plan needs of it (after retries): the run cannot go on."""
+
+
+def to_wire(items: Sequence[PlannedItem]) -> list[MissionItem]:
+    """gcs_bridge.missions items -> the MAVLink layer's MissionItem (same fields, same meaning)."""
+    return [
+        MissionItem(i.command, i.frame, i.p1, i.p2, i.p3, i.p4, i.lat, i.lon, i.alt, i.autocontinue)
+        for i in items
+    ]
+
+
+class _Executor:
+    """What both executors share: the vehicle, the hub, retried commands, plan versions."""
+
+    def __init__(self, hub: Hub, vehicle: Vehicle, on_upload: OnUpload) -> None:
+        self.hub = hub
+        self.vehicle = vehicle
+        self.id = vehicle.id
+        self.on_upload = on_upload
+        self.version = -1
+        self.t0 = 0.0
+
+    @property
+    def tel(self) -> Telemetry:
+        return self.hub.latest[self.id]
+
+    def _new_plan(self) -> ActivePlan | None:
+        active = self.hub.active
+        if active is None or active.version == self.version:
+            return None
+        return active
+
+    async def _retrying(self, what: str, call: Callable[[], Awaitable[T]]) -> T:
+        """Run a command; on a timeout or lost link wait for the link and try again."""
+        for attempt in range(1, ATTEMPTS + 1):
+            try:
+                return await call()
+            except (CommandTimeout, LinkLost, MissionError, CommandRejected) as exc:
+                if attempt == ATTEMPTS:
+                    raise ExecutionError(f"{self.id}: {what} failed: {exc}") from exc
+                self.hub.counters.retries += 1
+                log.warning("%s: %s failed (%s), retrying", self.id, what, exc)
+                await self.hub.until(lambda: self.vehicle.connected)
+        raise ExecutionError(f"{self.id}: {what} failed")  # not reached
+
+    async def _upload(self, items: Sequence[PlannedItem], leg: str) -> None:
+        await self._retrying("mission upload", lambda: self.vehicle.upload_mission(to_wire(items)))
+        self.hub.counters.uploads += 1
+        self.on_upload(self.id, items)
+        self.hub.event("upload", vehicle=self.id, leg=leg, items=len(items))
+
+    async def _set_current(self, index: int) -> None:
+        """MAV_CMD_DO_SET_MISSION_CURRENT to `index` of the uploaded items (home hidden)."""
+        seq = index + 1 if self.vehicle.flavour.home_is_item_0 else index
+        await self._retrying(
+            "set current item",
+            lambda: self.vehicle.commands.send_long(MAV_CMD_DO_SET_MISSION_CURRENT, (float(seq),)),
+        )
+
+    def _dist(self, x: float, y: float) -> float:
+        tel = self.tel
+        if tel.x is None or tel.y is None:
+            return math.inf
+        return math.dist((tel.x, tel.y), (x, y))
+
+    def _still(self, vehicle_id: str | None = None) -> bool:
+        tel = self.hub.latest[vehicle_id or self.id]
+        return (tel.ground_speed_mps or 0.0) < STILL_MPS
+
+
+class UavExecutor(_Executor):
+    """Flies a UAV's legs, one mission each, and lands it on parked UGVs."""
+
+    def __init__(self, hub: Hub, vehicle: Vehicle, on_upload: OnUpload) -> None:
+        super().__init__(hub, vehicle, on_upload)
+        self.legs: list[Leg] = []
+        self.flown = 0
+        self.capacity = hub.fleet.vehicle(self.id).battery_j
+        self.uploaded: tuple[PlannedItem, ...] = ()
+
+    def _sync(self) -> bool:
+        """Take the legs of a newly adopted plan; True if our missions changed in it."""
+        active = self._new_plan()
+        if active is None:
+            return False
+        self.version, self.t0 = active.version, active.t0
+        vm = active.missions.get(self.id)
+        self.legs = list(vm.legs) if vm is not None else []
+        return self.id in active.changed
+
+    def _leg_name(self) -> str:
+        return f"{self.flown + 1}/{self.flown + len(self.legs)}" if self.legs else f"{self.flown}/-"
+
+    async def run(self) -> None:
+        while True:
+            self.hub.set_phase(self.id, "ground" if self.legs else "done", self._leg_name())
+            await self.hub.until(lambda: self._new_plan() is not None or bool(self.legs))
+            self._sync()
+            if not self.legs:
+                continue
+            leg = self.legs[0]
+            if leg.airborne:  # the plan thinks we fly; we stand: nothing to start from here
+                log.warning("%s: plan has leg %d in the air; waiting", self.id, leg.index)
+                self.legs.pop(0)
+                continue
+            if not await self._depart(leg):
+                continue
+            flown = await self._fly(leg)
+            self.flown += 1
+            if self.legs and self.legs[0] is flown:
+                self.legs.pop(0)
+
+    # Departure -------------------------------------------------------------------
+
+    def _ready(self, leg: Leg) -> bool:
+        if self.t0 + leg.depart_after_s > self.hub.now():
+            return False
+        # The planned departure energy, if the UAV charges here: off-pad it cannot gain any,
+        # and the take-off and landing the model leaves out may have cost it a little.
+        need = min(leg.depart_energy_j, self.capacity) - ENERGY_TOL * self.capacity
+        if self.hub.placement(self.id).host is not None and self.hub.energy_j(self.id) < need:
+            return False
+        ugv = leg.takes_off_from
+        if ugv is not None and self.hub.types.get(ugv) == "ugv":
+            return self.hub.ugv_parked_for(ugv, self.id)
+        return True
+
+    async def _depart(self, leg: Leg) -> bool:
+        """Wait for the departure, then upload and start the leg; False if a new plan came."""
+        self.hub.set_phase(self.id, "ground", self._leg_name())
+        await self.hub.until(lambda: self._new_plan() is not None or self._ready(leg))
+        if self._new_plan() is not None:
+            return False
+        self.hub.set_phase(self.id, "departing")
+        await self._upload(leg.items, self._leg_name())
+        self.uploaded = leg.items
+        await self._retrying("GUIDED", lambda: self.vehicle.set_mode("GUIDED"))
+        await self._retrying("arm", lambda: self.vehicle.arm())
+        await self._set_current(0)
+        await self._retrying("mission start", lambda: self.vehicle.start_mission())
+        await self.hub.until(lambda: self.hub.airborne(self.id), TAKEOFF_S)
+        self.hub.took_off(self.id)
+        self.hub.event(
+            "takeoff",
+            vehicle=self.id,
+            leg=self._leg_name(),
+            energy_j=round(self.hub.energy_j(self.id)),
+        )
+        self.hub.set_phase(self.id, "flying")
+        return True
+
+    # Flight ------------------------------------------------------------------------
+
+    def _at_loiter(self, leg: Leg) -> bool:
+        r = leg.rendezvous
+        if r is None or self.tel.mission_current != len(self.uploaded) - 1:
+            return False
+        return self._dist(r.x, r.y) <= AT_POINT_M
+
+    def _leg_event(self, leg: Leg) -> bool:
+        return (
+            not self.hub.airborne(self.id) or self._at_loiter(leg) or self._new_plan() is not None
+        )
+
+    async def _fly(self, leg: Leg) -> Leg:
+        """Fly `leg` to its landing; the leg flown last (a new plan may have replaced it)."""
+        while True:
+            await self.hub.until(lambda leg=leg: self._leg_event(leg))
+            if not self.hub.airborne(self.id):
+                break
+            if self._new_plan() is not None:
+                leg = await self._switch_in_air(leg)
+                continue
+            await self._land_on_ugv(leg)
+            break
+        await self._landed(leg)
+        return leg
+
+    async def _switch_in_air(self, leg: Leg) -> Leg:
+        """A new plan while flying: upload its current leg if ours changed, else keep flying."""
+        changed = self._sync()
+        head = self.legs[0] if self.legs else None
+        if head is None or not head.airborne:
+            log.warning("%s: new plan has no leg in the air for us; finishing this one", self.id)
+            self.legs.insert(0, leg)
+            return leg
+        if changed:
+            await self._upload(head.items, self._leg_name())
+            self.uploaded = head.items
+            await self._set_current(0)
+            if self.tel.mode != "AUTO":
+                await self._retrying("mission start", lambda: self.vehicle.start_mission())
+        return head
+
+    async def _land_on_ugv(self, leg: Leg) -> None:
+        r = leg.rendezvous
+        if r is None:
+            return
+        self.hub.set_phase(self.id, "waiting for " + r.ugv)
+
+        def ugv_here() -> bool:
+            u = self.hub.latest[r.ugv]
+            return (
+                u.x is not None
+                and u.y is not None
+                and self._dist(u.x, u.y) <= RENDEZVOUS_M
+                and self._still(r.ugv)
+            )
+
+        await self.hub.until(ugv_here)
+        self.hub.set_phase(self.id, "landing")
+        u = self.hub.latest[r.ugv]
+        lat, lon = u.lat or r.lat, u.lon or r.lon
+        await self._retrying("land", lambda: self.vehicle.land_at(lat, lon))
+        await self.hub.until(lambda: not self.hub.airborne(self.id), LANDING_S)
+
+    async def _landed(self, leg: Leg) -> None:
+        place = self.hub.settle(self.id, prefer=leg.lands_on)
+        self.hub.event(
+            "dock" if place.host else "landed",
+            vehicle=self.id,
+            host=place.host,
+            energy_j=round(self.hub.energy_j(self.id)),
+        )
+        if self.tel.armed:
+            try:
+                await self.hub.until(lambda: not self.tel.armed, 30.0)
+            except TimeoutError:
+                await self._retrying("disarm", lambda: self.vehicle.disarm())
+        if place.host is not None:
+            await self._watch_charge(place.host)
+
+    async def _watch_charge(self, host: str) -> None:
+        """Report the charge once the battery rises on the pad (briefly; never blocks a leg)."""
+        e0 = self.hub.energy_j(self.id)
+        if e0 >= 0.999 * self.capacity:
+            return
+        try:
+            await self.hub.until(lambda: self.hub.energy_j(self.id) > e0 + 1.0, 60.0)
+        except TimeoutError:
+            return
+        self.hub.event("charge", vehicle=self.id, host=host, energy_j=round(e0))
+
+
+class UgvExecutor(_Executor):
+    """Drives the UGV's mission and parks it at each hold until its UAVs are done."""
+
+    def __init__(self, hub: Hub, vehicle: Vehicle, on_upload: OnUpload) -> None:
+        super().__init__(hub, vehicle, on_upload)
+        self.items: tuple[PlannedItem, ...] = ()
+        self.holds: tuple[Hold, ...] = ()
+        self.released: set[int] = set()
+
+    def _sync(self) -> bool:
+        active = self._new_plan()
+        if active is None:
+            return False
+        self.version, self.t0 = active.version, active.t0
+        vm = active.missions.get(self.id)
+        changed = self.id in active.changed or not self.items
+        if vm is not None and vm.legs and changed:
+            self.items, self.holds, self.released = vm.legs[0].items, vm.holds, set()
+        elif vm is not None:
+            self.holds = vm.holds  # same items; the hold times are the new plan's
+        return changed and bool(self.items)
+
+    async def run(self) -> None:
+        await self.hub.until(lambda: self._new_plan() is not None)
+        while True:
+            if self._sync():
+                await self._start()
+            await self.hub.until(
+                lambda: (
+                    self._new_plan() is not None
+                    or self._at_hold() is not None
+                    or (self._complete() and self.hub.parked.get(self.id) != "end")
+                )
+            )
+            if self._new_plan() is not None:
+                continue
+            hold = self._at_hold()
+            if hold is not None:
+                await self._serve(hold)
+            elif self._complete():
+                self.hub.parked[self.id] = "end"
+                self.hub.set_phase(self.id, "parked (end)")
+
+    async def _start(self) -> None:
+        self.hub.parked[self.id] = None
+        self.hub.set_phase(self.id, "starting", "1/1")
+        await self._upload(self.items, "1/1")
+        await self._set_current(0)
+        if not self.tel.armed:
+            await self._retrying("arm", lambda: self.vehicle.arm())
+        await self._retrying("mission start", lambda: self.vehicle.start_mission())
+        self.hub.set_phase(self.id, "driving")
+
+    def _at_hold(self) -> Hold | None:
+        for h in self.holds:
+            if h.seq in self.released or self.tel.mission_current != h.seq:
+                continue
+            if self._dist(h.x, h.y) <= AT_POINT_M and self._still():
+                return h
+        return None
+
+    def _complete(self) -> bool:
+        if not self.items or self.tel.mission_current != len(self.items) - 1:
+            return False
+        last = self.items[-1]
+        x, y, _ = self.hub.frame.to_local(last.lat, last.lon)
+        return self._dist(x, y) <= AT_POINT_M and self._still()
+
+    def _released(self, hold: Hold) -> bool:
+        for uav in hold.landing:
+            if self.hub.airborne(uav) or self.hub.placement(uav).host != self.id:
+                return False
+        for uav in hold.departing:
+            if not self.hub.airborne(uav) or self.hub.phase(uav) != "flying":
+                return False
+        return self.hub.now() >= self.t0 + hold.release_after_s
+
+    async def _serve(self, hold: Hold) -> None:
+        """Parked at a hold: wait for its UAVs and its release time, then move on."""
+        self.hub.parked[self.id] = hold
+        who = ",".join((*hold.landing, *hold.departing))
+        self.hub.set_phase(self.id, f"parked for {who}")
+        self.hub.event(
+            "hold", vehicle=self.id, landing=list(hold.landing), departing=list(hold.departing)
+        )
+        await self.hub.until(lambda: self._new_plan() is not None or self._released(hold))
+        if self._new_plan() is not None:
+            return
+        self.released.add(hold.seq)
+        self.hub.parked[self.id] = None
+        await self._set_current(hold.seq + 1)
+        self.hub.set_phase(self.id, "driving")
+        self.hub.event("release", vehicle=self.id, seq=hold.seq)

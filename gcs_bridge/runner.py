@@ -1,0 +1,366 @@
+"""The live bridge: connect, plan, fly the plan with replanning, record, and end cleanly.
+
+    outcome = await run_bridge(BridgeOptions(fleet_path, fleet, record=Path("records/run")))
+
+Vehicles: when the fleet file's vehicles are the built-in mock (`mock.enabled`)
+and no `connections` are given, the bridge starts `sitl-mock` itself
+(`mockproc.py`); otherwise it connects to each vehicle's `connection`
+(ArduPilot SITL instances, real autopilots) or to `connections`.
+
+A run ends when every task site has been seen within the visit radius and
+every UAV is on the ground (exit 0), when `stop` is set (Ctrl-C: UAVs in the
+air are told to land where they are, UGVs to hold; exit 130), or on an
+unrecoverable error (no telemetry, no first plan, a vehicle that keeps
+refusing commands, a link lost for `LINK_LOST_LIMIT_S` of mission time: the
+vehicles are made safe the same way; exit 1). The records are written in
+every case.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import multiprocessing
+from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from gcs_bridge.execution import ExecutionError, UavExecutor, UgvExecutor
+from gcs_bridge.hub import Hub
+from gcs_bridge.live import LiveLoop, planning_fleet, warm_up
+from gcs_bridge.mavlink import LinkEventKind, MavlinkError, Vehicle, open_vehicle
+from gcs_bridge.missions import MissionItem
+from gcs_bridge.mockproc import MockProcess, MockStartError
+from gcs_bridge.mqtt import MqttPublisher, NullPublisher, Publisher
+from gcs_bridge.records import RecordsDir, RunSummary
+from gcs_bridge.view import LiveView
+from planner.errors import PlanningError
+from planner.problem import PlanningProblem
+from planner.verify import verify
+from planner.world import World
+from vehicle_models.fleet import FleetConfig
+from vehicle_models.geo import LocalFrame
+
+__all__ = [
+    "EXIT_ERROR",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "BridgeOptions",
+    "RunOutcome",
+    "resolve_speedup",
+    "run_bridge",
+]
+
+log = logging.getLogger(__name__)
+
+EXIT_OK, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 130
+DEFAULT_MOCK_SPEEDUP = 20.0  # the built-in mock, when the fleet file does not set mock.speedup
+LINK_LOST_LIMIT_S = 900.0  # mission seconds a link may stay lost before the run gives up
+FIRST_TELEMETRY_S = 30.0  # wall seconds to hear every vehicle's position, clock and battery
+STEP_BUDGET_SHARE = 0.3  # of a step's wall time, at most, for a replan's compute budget
+
+
+@dataclass(frozen=True)
+class BridgeOptions:
+    """One live run. `speedup` None: the fleet file's (or DEFAULT_MOCK_SPEEDUP for its mock)."""
+
+    fleet_path: Path
+    fleet: FleetConfig
+    record: Path
+    speedup: float | None = None
+    mqtt_url: str | None = None
+    quiet: bool = True
+    mock_loss: float = 0.0
+    mock_latency_ms: float = 0.0
+    budget_s: float | None = None
+    connections: Mapping[str, str] | None = None  # vehicles already served elsewhere
+    margin_fraction: float = 0.12  # planning reserve on top of the file's (see planning_fleet)
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    code: int
+    reason: str
+    mission_time_s: float | None
+    record: Path
+    summary: dict[str, Any] | None = None
+
+
+def resolve_speedup(opts: BridgeOptions) -> float:
+    if opts.speedup is not None:
+        return opts.speedup
+    mock = opts.fleet.mock
+    if "speedup" in mock.model_fields_set or not mock.enabled:
+        return mock.speedup
+    return DEFAULT_MOCK_SPEEDUP
+
+
+def _heartbeat_timeout(speedup: float) -> float:
+    """Wall seconds of silence before a link is LOST: 5 s of vehicle time, 0.4 s to 5 s."""
+    return min(5.0, max(0.4, 5.0 / speedup))
+
+
+async def run_bridge(
+    opts: BridgeOptions, *, stop: asyncio.Event | None = None, console: Console | None = None
+) -> RunOutcome:
+    """Fly the fleet file's mission (see the module docstring); never raises for the run's end."""
+    stop = stop or asyncio.Event()
+    records = RecordsDir(opts.record)
+    run = _Run(opts, records, resolve_speedup(opts), stop, console or Console())
+    try:
+        return await run.execute()
+    except (MockStartError, MavlinkError, OSError, ValueError) as exc:
+        return RunOutcome(EXIT_ERROR, f"error: {exc}", None, records.path)
+
+
+class _Run:
+    def __init__(
+        self,
+        opts: BridgeOptions,
+        records: RecordsDir,
+        speedup: float,
+        stop: asyncio.Event,
+        console: Console,
+    ) -> None:
+        self.opts, self.records, self.speedup, self.stop = opts, records, speedup, stop
+        self.console = console
+        self.fleet = opts.fleet
+        self.frame = LocalFrame(self.fleet.origin.lat, self.fleet.origin.lon, self.fleet.origin.alt)
+        self.world = World.from_fleet(self.fleet)
+        self.hub: Hub | None = None
+        self.loop: LiveLoop | None = None
+
+    async def execute(self) -> RunOutcome:
+        url = self.opts.mqtt_url or self.fleet.mqtt.url
+        publisher: Publisher = (
+            MqttPublisher(url, prefix=self.fleet.mqtt.prefix) if url else NullPublisher()
+        )
+        async with contextlib.AsyncExitStack() as stack:
+            connections = await self._vehicles_up(stack)
+            await stack.enter_async_context(publisher)
+            pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+            stack.callback(pool.shutdown, wait=False, cancel_futures=True)
+            warm = asyncio.get_running_loop().run_in_executor(pool, warm_up)
+            vehicles = {
+                v.id: await stack.enter_async_context(self._open(v.id, connections[v.id]))
+                for v in self.fleet.vehicles
+            }
+            hub = Hub(self.fleet, self.world, self.frame, self.speedup, publisher)
+            self.hub = hub
+            publisher.status("connecting")
+            code, reason = await self._fly(hub, vehicles, pool, warm)
+            publisher.status({EXIT_OK: "done", EXIT_INTERRUPTED: "interrupted"}.get(code, "error"))
+        summary = self._write_records(hub, reason, code)
+        t = hub.now() if hub.clock.started else None
+        return RunOutcome(code, reason, t, self.records.path, summary)
+
+    async def _vehicles_up(self, stack: contextlib.AsyncExitStack) -> Mapping[str, str]:
+        if self.opts.connections is not None:
+            return self.opts.connections
+        if self.fleet.mock.enabled:
+            mock = MockProcess(
+                self.opts.fleet_path,
+                speedup=self.speedup,
+                loss=self.opts.mock_loss,
+                latency_ms=self.opts.mock_latency_ms,
+                log_path=self.records.path / "sitl-mock.log",
+            )
+            await stack.enter_async_context(mock)
+            return mock.connections
+        return {v.id: self.fleet.connection(v) for v in self.fleet.vehicles}
+
+    def _open(self, vid: str, connection: str) -> contextlib.AbstractAsyncContextManager[Vehicle]:
+        return open_vehicle(
+            self.fleet,
+            vid,
+            connection=connection,
+            tlog=self.records.tlog_path(vid),
+            heartbeat_timeout=_heartbeat_timeout(self.speedup),
+        )
+
+    # The run -------------------------------------------------------------------------
+
+    async def _fly(
+        self,
+        hub: Hub,
+        vehicles: Mapping[str, Vehicle],
+        pool: ProcessPoolExecutor,
+        warm: asyncio.Future[bool],
+    ) -> tuple[int, str]:
+        background = [asyncio.create_task(c) for c in self._feeds(hub, vehicles)]
+        if not self.opts.quiet:
+            background.append(asyncio.create_task(LiveView(hub, self.console).run()))
+        try:
+            await self._first_telemetry(hub)
+            await warm
+            loop = self._live_loop(hub, pool)
+            self.loop = loop
+            hub.publisher.status("planning")
+            await loop.first_plan()
+            hub.publisher.status("flying")
+            return await self._supervise(hub, vehicles, loop)
+        except (
+            PlanningError,
+            ExecutionError,
+            TimeoutError,
+            MavlinkError,
+            BrokenProcessPool,
+        ) as exc:
+            await self._make_safe(hub, vehicles)
+            return EXIT_ERROR, f"error: {exc}"
+        finally:
+            for task in background:
+                task.cancel()
+            await asyncio.gather(*background, return_exceptions=True)
+
+    def _live_loop(self, hub: Hub, pool: ProcessPoolExecutor) -> LiveLoop:
+        settings = self.fleet.planner
+        budget = self.opts.budget_s if self.opts.budget_s is not None else settings.compute_budget_s
+        step_wall = settings.step_s / self.speedup
+        problem = PlanningProblem.from_fleet(
+            planning_fleet(self.fleet, self.opts.margin_fraction), self.world
+        )
+        return LiveLoop(
+            hub,
+            problem,
+            pool,
+            solvers=settings.solvers,
+            first_budget_s=budget,
+            step_budget_s=max(0.5, min(budget, STEP_BUDGET_SHARE * step_wall)),
+            step_s=settings.step_s,
+        )
+
+    def _feeds(self, hub: Hub, vehicles: Mapping[str, Vehicle]) -> list[Any]:
+        async def telemetry(vid: str, vehicle: Vehicle) -> None:
+            async for tel in vehicle.telemetry():
+                hub.update(vid, tel)
+
+        async def links(vid: str, vehicle: Vehicle) -> None:
+            async for ev in vehicle.link.events():
+                if ev.kind is LinkEventKind.LOST:
+                    hub.link_lost(vid, ev.reason)
+                elif ev.kind is LinkEventKind.RESTORED:
+                    hub.link_restored(vid)
+
+        out = []
+        for vid, vehicle in vehicles.items():
+            out += [telemetry(vid, vehicle), links(vid, vehicle)]
+        return out
+
+    async def _first_telemetry(self, hub: Hub) -> None:
+        def ready() -> bool:
+            return len(hub.latest) == len(self.fleet.vehicles) and all(
+                t.x is not None and t.time_boot_s is not None and t.battery.energy_j is not None
+                for t in hub.latest.values()
+            )
+
+        try:
+            async with asyncio.timeout(FIRST_TELEMETRY_S):
+                await hub.until(ready)
+        except TimeoutError as exc:
+            silent = [v.id for v in self.fleet.vehicles if v.id not in hub.latest] or ["a vehicle"]
+            raise ExecutionError(
+                f"no telemetry from {', '.join(silent)} within {FIRST_TELEMETRY_S:g} s"
+            ) from exc
+
+    async def _supervise(
+        self, hub: Hub, vehicles: Mapping[str, Vehicle], loop: LiveLoop
+    ) -> tuple[int, str]:
+        workers = [asyncio.create_task(loop.run(), name="live-loop")]
+        for v in self.fleet.vehicles:
+            cls = UavExecutor if v.type == "uav" else UgvExecutor
+            ex = cls(hub, vehicles[v.id], self._record_mission)
+            workers.append(asyncio.create_task(ex.run(), name=f"execute {v.id}"))
+        done = asyncio.create_task(hub.until(hub.mission_done), name="mission-done")
+        stopped = asyncio.create_task(self.stop.wait(), name="stop")
+        lost = asyncio.create_task(self._link_watchdog(hub), name="link-watchdog")
+        waiting = {done, stopped, lost, *workers}
+        try:
+            finished, _ = await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for task in waiting:
+                task.cancel()
+            await asyncio.gather(*waiting, return_exceptions=True)
+        if done in finished and not done.cancelled():
+            t = hub.now()
+            hub.event("done", mission_time_s=round(t, 1))
+            return EXIT_OK, f"mission complete in {t / 60:.1f} min of mission time"
+        await self._make_safe(hub, vehicles)
+        if stopped in finished:
+            return EXIT_INTERRUPTED, "interrupted: UAVs in the air told to land, UGVs to hold"
+        for task in finished:
+            exc = task.exception() if not task.cancelled() else None
+            if exc is not None:
+                return EXIT_ERROR, f"error: {exc}"
+        return EXIT_ERROR, "error: a vehicle executor stopped"
+
+    async def _link_watchdog(self, hub: Hub) -> None:
+        def too_long() -> bool:
+            now = hub.now()
+            return any(now - since > LINK_LOST_LIMIT_S for since in hub.lost_since.values())
+
+        await hub.until(too_long)
+        vid = next(iter(hub.lost_since))
+        raise ExecutionError(f"{vid}: link lost for more than {LINK_LOST_LIMIT_S:g} s")
+
+    async def _make_safe(self, hub: Hub, vehicles: Mapping[str, Vehicle]) -> None:
+        """UAVs in the air land where they are; UGVs hold. Best effort, bounded."""
+
+        async def safe(vid: str, vehicle: Vehicle) -> None:
+            tel = hub.latest.get(vid)
+            try:
+                async with asyncio.timeout(10.0):
+                    if self.fleet.vehicle(vid).type == "ugv":
+                        await vehicle.hold()
+                    elif tel is not None and hub.airborne(vid) and tel.lat is not None:
+                        await vehicle.land_at(tel.lat, tel.lon or 0.0)
+                    else:
+                        return
+                hub.event("made_safe", vehicle=vid)
+            except (MavlinkError, TimeoutError) as exc:
+                log.warning("%s: could not make it safe: %s", vid, exc)
+
+        await asyncio.gather(*(safe(vid, v) for vid, v in vehicles.items()))
+
+    # Records ----------------------------------------------------------------------------
+
+    def _record_mission(self, vid: str, items: tuple[MissionItem, ...] | list[MissionItem]) -> None:
+        tel = self.hub.latest.get(vid) if self.hub else None
+        lat = tel.lat if tel is not None and tel.lat is not None else self.fleet.origin.lat
+        lon = tel.lon if tel is not None and tel.lon is not None else self.fleet.origin.lon
+        self.records.write_mission(vid, items, (lat, lon, self.fleet.origin.alt))
+
+    def _write_records(self, hub: Hub, reason: str, code: int) -> dict[str, Any] | None:
+        if not any(hub.recorder.samples(v.id) for v in self.fleet.vehicles):
+            self.records.write_summary({"exit_reason": reason, "exit_code": code})
+            return None
+        executed = hub.recorder.to_plan(self.fleet.scenario, self.world.task_sites)
+        report = verify(executed, self.fleet, self.world)
+        c = hub.counters
+        summary = RunSummary.of(
+            hub.recorder,
+            executed,
+            replans=c.replans,
+            uploads=c.uploads,
+            retries=c.retries,
+            link_losses=c.link_losses,
+            exit_reason=reason,
+        )
+        summary = replace(
+            summary,
+            extra={
+                "exit_code": code,
+                "adopted_plans": c.adopted,
+                "speedup": self.speedup,
+                "executed_verified": report.ok,
+                "violations": [str(v) for v in report.violations[:20]],
+            },
+        )
+        self.records.finish(executed, summary, self.world, self.fleet)
+        return summary.to_json()

@@ -1,0 +1,177 @@
+"""The leg executors against the mock over TCP: departures, landings on a parked UGV, holds."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections.abc import AsyncIterator
+
+import pytest
+
+from gcs_bridge.execution import UavExecutor, UgvExecutor, to_wire
+from gcs_bridge.hub import ActivePlan, Hub
+from gcs_bridge.mavlink import Vehicle, open_vehicle
+from gcs_bridge.missions import MAV_CMD_NAV_LOITER_UNLIM, plan_to_missions
+from gcs_bridge.mqtt import NullPublisher
+from planner.implementation import simulate
+from planner.plan import Breakpoint, Plan, TaskSitePoint, VehiclePlan
+from planner.verify import verify
+from planner.world import World
+from sitl_mock import MockFleet
+from vehicle_models.fleet import FleetConfig
+from vehicle_models.geo import LocalFrame
+
+SPEEDUP = 20.0
+B = (1010.0, 13400.0)  # depot B, where everyone starts
+P = (1360.0, 12250.0)  # a point on road B, 1.2 km from the depot
+
+
+def rendezvous_plan(fleet: FleetConfig) -> Plan:
+    """uav1 leaves B at t=100, waits over P for the UGV, docks on it at 300; released at 600."""
+    ugv = VehiclePlan(
+        "ugv1",
+        "ugv",
+        25_010_000.0,
+        (Breakpoint(0, *B, "move"), Breakpoint(300, *P, "wait"), Breakpoint(600, *P, "end")),
+    )
+    uav1 = VehiclePlan(
+        "uav1",
+        "uav",
+        287_700.0,
+        (
+            Breakpoint(0, *B, "dock", host="B"),
+            Breakpoint(100, *B, "move"),
+            Breakpoint(250, *P, "hover"),
+            Breakpoint(300, *P, "dock", host="ugv1"),
+            Breakpoint(600, *P, "end", host="ugv1"),
+        ),
+    )
+    uav2 = VehiclePlan(
+        "uav2",
+        "uav",
+        287_700.0,
+        (Breakpoint(0, *B, "dock", host="B"), Breakpoint(600, *B, "end", host="B")),
+    )
+    plan = Plan(
+        "arl-corridor",
+        fleet.origin.lat,
+        fleet.origin.lon,
+        (TaskSitePoint("P", *P),),
+        (uav1, uav2, ugv),
+        600.0,
+        None,
+    )
+    world = World.from_fleet(fleet)
+    cov = simulate(plan, fleet, world).coverage_time_s
+    plan = Plan(
+        plan.scenario,
+        plan.origin_lat,
+        plan.origin_lon,
+        plan.task_sites,
+        plan.vehicles,
+        plan.mission_time_s,
+        cov,
+    )
+    assert verify(plan, fleet, world).ok
+    return plan
+
+
+@contextlib.asynccontextmanager
+async def live_hub(fleet: FleetConfig) -> AsyncIterator[tuple[Hub, dict[str, Vehicle], MockFleet]]:
+    """The mock in-process, a Vehicle per fleet vehicle, and a Hub fed by their telemetry."""
+    frame = LocalFrame(fleet.origin.lat, fleet.origin.lon, fleet.origin.alt)
+    async with (
+        MockFleet(fleet, speedup=SPEEDUP, base_port=0) as mock,
+        contextlib.AsyncExitStack() as stack,
+    ):
+        vehicles = {
+            v.id: await stack.enter_async_context(
+                open_vehicle(fleet, v.id, connection=mock.connection(v.id), heartbeat_timeout=2.0)
+            )
+            for v in fleet.vehicles
+        }
+        hub = Hub(fleet, World.from_fleet(fleet), frame, SPEEDUP, NullPublisher())
+
+        async def feed(vid: str, vehicle: Vehicle) -> None:
+            async for t in vehicle.telemetry():
+                hub.update(vid, t)
+
+        tasks = [asyncio.create_task(feed(vid, v)) for vid, v in vehicles.items()]
+        try:
+            await hub.until(
+                lambda: (
+                    len(hub.latest) == 3
+                    and all(
+                        t.x is not None and t.battery.energy_j is not None
+                        for t in hub.latest.values()
+                    )
+                ),
+                60.0,
+            )
+            hub.clock.start(hub.latest)
+            for v in fleet.uavs:
+                hub.settle(v.id)
+            yield hub, vehicles, mock
+        finally:
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+
+def test_to_wire_keeps_every_field(mavlink_fleet: FleetConfig):
+    """Planned items become the MAVLink layer's items with the same command, frame and values."""
+    frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
+    missions = plan_to_missions(rendezvous_plan(mavlink_fleet), mavlink_fleet, frame)
+    planned = missions["uav1"].legs[0].items
+    wire = to_wire(planned)
+    assert [w.command for w in wire] == [p.command for p in planned]
+    assert planned[-1].command == MAV_CMD_NAV_LOITER_UNLIM
+    for w, p in zip(wire, planned, strict=True):
+        assert (w.p1, w.p2, w.lat, w.lon, w.alt) == (p.p1, p.p2, p.lat, p.lon, p.alt)
+
+
+@pytest.mark.timeout(240)
+async def test_uav_lands_on_the_parked_ugv_which_waits_for_it(mavlink_fleet: FleetConfig):
+    """Departure not before the plan's, landing only on the parked UGV, release after both."""
+    fleet = mavlink_fleet
+    plan = rendezvous_plan(fleet)
+    async with live_hub(fleet) as (hub, vehicles, mock):
+        missions = plan_to_missions(plan, fleet, hub.frame, world=hub.world)
+        uploads: list[str] = []
+        executors = [
+            UavExecutor(hub, vehicles["uav1"], lambda vid, items: uploads.append(vid)),
+            UavExecutor(hub, vehicles["uav2"], lambda vid, items: uploads.append(vid)),
+            UgvExecutor(hub, vehicles["ugv1"], lambda vid, items: uploads.append(vid)),
+        ]
+        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
+        tasks = [asyncio.create_task(e.run()) for e in executors]
+        released: list[float] = []
+        try:
+            await hub.until(lambda: hub.phase("ugv1") == "parked (end)" or _failed(tasks), 1500.0)
+            released.append(hub.now())
+        finally:
+            for task in tasks:
+                task.cancel()
+            results = await asyncio.gather(*tasks, return_exceptions=True)
+        errors = [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
+        assert not errors, errors
+        world = mock.world
+        # The mock's own view: uav1 sits on the UGV's pad, the UGV is at P.
+        assert world.vehicles["uav1"].docked_on == "ugv1"
+        assert math.dist((world.vehicles["ugv1"].x, world.vehicles["ugv1"].y), P) < 15.0
+        assert sorted(uploads) == ["uav1", "ugv1"]  # uav2 has no leg to fly
+        samples = hub.recorder.samples("uav1")
+        first_air = min(s.t for s in samples if s.mode in ("move", "hover"))
+        assert first_air >= 100.0 - 2.0  # not before the planned departure
+        # Landing happened with the UGV already parked under it.
+        ugv_at = {round(s.t): (s.x, s.y) for s in hub.recorder.samples("ugv1")}
+        docked = min(s.t for s in samples if s.mode == "dock" and s.host == "ugv1")
+        near = [ugv_at[k] for k in ugv_at if abs(k - docked) <= 2]
+        assert near and all(math.dist(p, P) < 15.0 for p in near)
+        assert released[0] >= 600.0  # the hold's planned release
+        assert hub.sites.visited["B06"][1] == "uav1"  # P is road B's sample B06
+
+
+def _failed(tasks: list[asyncio.Task[None]]) -> bool:
+    return any(t.done() for t in tasks)

@@ -1,0 +1,163 @@
+"""The live bridge's building blocks: telemetry -> state, sites, the mock process, the CLI."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from gcs_bridge.live import planning_fleet
+from gcs_bridge.livestate import MissionClock, SiteTracker, place_of, system_state
+from gcs_bridge.mavlink import BatteryState, LandedState, Telemetry
+from gcs_bridge.mockproc import MockProcess, parse_startup_line
+from gcs_bridge.runner import DEFAULT_MOCK_SPEEDUP, BridgeOptions, resolve_speedup
+from planner.plan import TaskSitePoint
+from vehicle_models.fleet import FleetConfig, load_fleet
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def tel(vid: str, x: float, y: float, *, air: bool = False, t: float = 10.0) -> Telemetry:
+    return Telemetry(
+        vid,
+        time_boot_s=t,
+        x=x,
+        y=y,
+        landed_state=LandedState.IN_AIR if air else LandedState.ON_GROUND,
+        battery=BatteryState(energy_j=1000.0),
+    )
+
+
+def test_startup_lines_parse():
+    """The mock's startup line gives the vehicle id and its connection string; others do not."""
+    line = "sitl-mock: uav1 sysid 1 (ArduCopter) on tcp:127.0.0.1:40123"
+    assert parse_startup_line(line) == ("uav1", "tcp:127.0.0.1:40123")
+    assert parse_startup_line("sitl-mock: serving 3 vehicles, speedup 50") is None
+
+
+def test_uav_on_a_depot_where_a_ugv_stands_is_on_the_depot(mavlink_fleet: FleetConfig):
+    """A UAV standing on depot B next to the UGV is on B's pad (the mock seats it there)."""
+    latest = {"uav1": tel("uav1", 1010.2, 13400.1), "ugv1": tel("ugv1", 1010.0, 13400.0)}
+    place = place_of(mavlink_fleet, latest["uav1"], latest)
+    assert (place.airborne, place.host, place.host_kind) == (False, "B", "depot")
+    landed_on_ugv = place_of(mavlink_fleet, latest["uav1"], latest, prefer="ugv1")
+    assert landed_on_ugv.host == "ugv1"
+
+
+@pytest.mark.parametrize(("dist", "host"), [(29.0, "ugv1"), (31.0, None)])
+def test_ugv_host_within_the_dock_radius(mavlink_fleet: FleetConfig, dist: float, host):
+    """Off the depots, a UAV on the ground is on the UGV only within the dock radius (30 m)."""
+    latest = {"uav1": tel("uav1", 5000.0 + dist, 10000.0), "ugv1": tel("ugv1", 5000.0, 10000.0)}
+    assert place_of(mavlink_fleet, latest["uav1"], latest).host == host
+
+
+def test_system_state_puts_a_docked_uav_on_its_ugv(mavlink_fleet: FleetConfig):
+    """x: a UAV on the UGV stands at the UGV's position; the UGV's flag counts it (Table I)."""
+    latest = {
+        "uav1": tel("uav1", 5010.0, 10000.0),
+        "uav2": tel("uav2", 7000.0, 9000.0, air=True),
+        "ugv1": tel("ugv1", 5000.0, 10000.0),
+    }
+    places = {
+        "uav1": place_of(mavlink_fleet, latest["uav1"], latest),
+        "uav2": place_of(mavlink_fleet, latest["uav2"], latest),
+    }
+    x = system_state(mavlink_fleet, latest, places)
+    uav1, uav2, ugv = x.vehicle("uav1"), x.vehicle("uav2"), x.vehicle("ugv1")
+    assert (uav1.x, uav1.y, uav1.host, uav1.airborne) == (5000.0, 10000.0, "ugv1", False)
+    assert uav2.airborne and uav2.host is None
+    assert ugv.docked == 1 and x.t == 0.0
+
+
+def test_mission_clock_is_each_vehicles_own_clock_from_the_start():
+    """Mission time is a vehicle's time_boot_s minus its own clock at the start."""
+    clock = MissionClock()
+    start = {"a": tel("a", 0, 0, t=100.0), "b": tel("b", 0, 0, t=7.0)}
+    clock.start(start)
+    later = {"a": tel("a", 0, 0, t=160.0), "b": tel("b", 0, 0, t=70.0)}
+    assert clock.of(later["a"]) == 60.0 and clock.of(later["b"]) == 63.0
+    assert clock.now(later) == 63.0
+
+
+def test_sites_are_visited_within_the_radius_once():
+    """A site counts as visited the first time a position comes within 50 m, by that vehicle."""
+    tracker = SiteTracker([TaskSitePoint("s1", 0.0, 0.0), TaskSitePoint("s2", 500.0, 0.0)], 50.0)
+    assert tracker.update("uav1", 1.0, 50.5, 0.0) == []
+    assert tracker.update("uav1", 2.0, 49.9, 0.0) == ["s1"]
+    assert tracker.update("uav2", 3.0, 0.0, 0.0) == []
+    assert tracker.visited["s1"] == (2.0, "uav1") and not tracker.done
+    assert [s.id for s in tracker.left()] == ["s2"]
+
+
+def test_planning_fleet_adds_the_margin_to_the_reserve(mavlink_fleet: FleetConfig):
+    """The live planner plans with the file's reserve plus the execution margin."""
+    g = planning_fleet(mavlink_fleet, 0.12)
+    uav = g.vehicle("uav1")
+    assert g.reserve_j(uav) == pytest.approx(mavlink_fleet.reserve_j(uav) + 0.12 * uav.battery_j)
+
+
+def test_speedup_default(mavlink_fleet: FleetConfig):
+    """--speedup wins; else the file's mock.speedup if set; else 20 for the built-in mock."""
+    opts = BridgeOptions(ROOT / "configs/fleet.yaml", mavlink_fleet, Path("r"))
+    assert resolve_speedup(opts) == DEFAULT_MOCK_SPEEDUP
+    assert resolve_speedup(replace(opts, speedup=7.0)) == 7.0
+    mock = mavlink_fleet.mock.model_copy(update={"speedup": 3.0})
+    mock.model_fields_set.add("speedup")
+    set_in_file = mavlink_fleet.model_copy(update={"mock": mock})
+    assert resolve_speedup(replace(opts, fleet=set_in_file)) == 3.0
+
+
+def test_sitl_fleet_file_points_at_sitl_ports():
+    """configs/fleet-ardupilot-sitl.yaml: the same fleet on SITL's tcp:5760/5770/5780."""
+    sitl = load_fleet(ROOT / "configs/fleet-ardupilot-sitl.yaml")
+    ref = load_fleet(ROOT / "configs/fleet.yaml")
+    assert not sitl.mock.enabled
+    assert [sitl.connection(v) for v in sitl.vehicles] == [
+        "tcp:127.0.0.1:5760",
+        "tcp:127.0.0.1:5770",
+        "tcp:127.0.0.1:5780",
+    ]
+    assert [(v.id, v.type, v.start) for v in sitl.vehicles] == [
+        (v.id, v.type, v.start) for v in ref.vehicles
+    ]
+    assert sitl.roads == ref.roads and sitl.depots == ref.depots
+
+
+async def test_mock_process_serves_every_vehicle(tmp_path: Path):
+    """The bridge's sitl-mock child answers on the ports it printed, and stops on exit."""
+    import asyncio
+
+    fleet = ROOT / "configs/fleet.yaml"
+    async with MockProcess(fleet, speedup=10.0, log_path=tmp_path / "mock.log") as mock:
+        assert set(mock.connections) == {"uav1", "uav2", "ugv1"}
+        for conn in mock.connections.values():
+            host, port = conn.removeprefix("tcp:").split(":")
+            assert host == "127.0.0.1"
+            _, writer = await asyncio.open_connection(host, int(port))
+            writer.close()
+        proc = mock._proc
+    assert proc is not None and proc.returncode is not None
+
+
+def test_cli_rejects_a_bad_mock_loss():
+    """A bad live option is one line and exit 2, before anything starts."""
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gcs_bridge.cli",
+            "--fleet",
+            "configs/fleet.yaml",
+            "--mock-loss",
+            "1.5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+    )
+    assert r.returncode == 2
+    assert "--mock-loss" in r.stderr and len(r.stderr.strip().splitlines()) == 1
