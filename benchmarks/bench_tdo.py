@@ -16,7 +16,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from planner.greedy import construct_discrete
+from planner.greedy import construct_candidates
 from planner.problem import PlanningProblem
 from planner.sampling import build_sampled_system
 from planner.solvers import Budget, TdoSolver
@@ -37,7 +37,7 @@ def main() -> None:
     system = build_sampled_system(problem)
     t_sys = time.monotonic() - t0
     t0 = time.monotonic()
-    warm = construct_discrete(system)
+    warm = construct_candidates(system)[0]
     t_warm = time.monotonic() - t0
     rows = []
     for budget in args.budget:
