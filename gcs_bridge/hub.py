@@ -41,7 +41,7 @@ __all__ = ["ActivePlan", "Counters", "Hub"]
 
 log = logging.getLogger(__name__)
 
-SAMPLE_EVERY_S = 1.0  # executed-record samples, vehicle seconds (and on every change of kind)
+SAMPLE_EVERY_S = 0.5  # executed-record samples at most this often (BATTERY_STATUS is 1 Hz)
 MIN_WALL_TIMEOUT_S = 3.0
 
 
@@ -104,6 +104,7 @@ class Hub:
         self.views = {v.id: _VehicleView() for v in self.fleet.vehicles}
         self._wake = asyncio.Event()
         self._last_sample: dict[str, tuple[float, str, str | None]] = {}
+        self._last_battery: dict[str, object] = {}
 
     # Waiting -------------------------------------------------------------------
 
@@ -170,12 +171,18 @@ class Hub:
             self.event("site_visited", site=site, vehicle=vid, mission_time_s=round(t, 1))
         place = None if self.types[vid] == "ugv" else self.placement(vid)
         hint, host = mode_hint(self.types[vid], tel, place)
+        # A sample is taken when a battery report arrives: its energy is then at least as
+        # fresh as the position and time it is paired with, so the record never believes
+        # in more energy than the battery had (the verifier's belief check, plan format).
+        fresh = tel.battery is not self._last_battery.get(vid)
+        self._last_battery[vid] = tel.battery
         last = self._last_sample.get(vid)
         energy = tel.battery.energy_j
         due = last is None or t - last[0] >= SAMPLE_EVERY_S or (hint, host) != last[1:]
-        if due and energy is not None:
+        if fresh and due and energy is not None:
             self.recorder.add(vid, t, x, y, energy, hint, host)  # type: ignore[arg-type]
             self._last_sample[vid] = (t, hint, host)
+        if due:
             self.publisher.telemetry(vid, self.telemetry_json(vid, t, tel, place))
 
     def telemetry_json(

@@ -41,6 +41,7 @@ from gcs_bridge.mqtt import MqttPublisher, NullPublisher, Publisher
 from gcs_bridge.records import RecordsDir, RunSummary
 from gcs_bridge.view import LiveView
 from planner.errors import PlanningError
+from planner.implementation import simulate
 from planner.problem import PlanningProblem
 from planner.verify import verify
 from planner.world import World
@@ -341,6 +342,10 @@ class _Run:
             self.records.write_summary({"exit_reason": reason, "exit_code": code})
             return None
         executed = hub.recorder.to_plan(self.fleet.scenario, self.world.task_sites)
+        # Rule 5 of the plan format: the coverage time of the record's own implementation (the
+        # first sample inside a visit radius comes up to a sample interval after the crossing).
+        coverage = simulate(executed, self.fleet, self.world).coverage_time_s
+        executed = replace(executed, coverage_time_s=coverage)
         report = verify(executed, self.fleet, self.world)
         c = hub.counters
         summary = RunSummary.of(
