@@ -24,8 +24,15 @@ Built-in MAVLink vehicles that fly, drive, drain and charge by the paper's power
 Each vehicle of the fleet file is served on its `connection` (default: a TCP server on
 tcp:127.0.0.1:5760 + 10 i, like ArduPilot SITL's SERIAL0), with system id 1, 2, 3, ...
 in fleet order (or its `system_id`). UAVs behave as ArduCopter, UGVs as ArduRover.
-Connection strings: tcp:HOST:PORT, udp:HOST:PORT / udpin:HOST:PORT (listen and reply
-to the last sender), udpout:HOST:PORT (send there). Only loopback hosts are served.
+A connection string is written from the ground station's side, as gcs-bridge reads it
+(mavutil/MAVProxy prefixes, but udp: is udpout); the mock takes the other end, so one
+fleet file serves both:
+  tcp:HOST:PORT     the GCS connects there      -> the vehicle serves TCP there
+  udpin:HOST:PORT   the GCS listens there       -> the vehicle sends there (SITL's --out)
+  udpout:HOST:PORT  the GCS sends there         -> the vehicle listens there and replies
+  udp:HOST:PORT     same as udpout                 to the last sender
+Port 0 picks a free port where the vehicle listens. Only loopback hosts are served.
+The lines printed at start give each vehicle's connection string for the GCS.
 Stop with Ctrl-C (SIGINT) or SIGTERM. A bad fleet file prints one line and exits 2.
 """
 

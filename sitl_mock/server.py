@@ -162,12 +162,16 @@ class MockFleet:
     # Addresses and inspection ------------------------------------------------------
 
     def address(self, vehicle_id: str) -> tuple[str, int]:
-        """The bound (host, port) of the vehicle's link (after entering the context)."""
+        """The (host, port) of the vehicle's connection, after entering the context.
+
+        Where the vehicle listens (tcp, udpout: the bound port, also for port 0) or,
+        for udpin, the GCS's address it sends to.
+        """
         spec = self._links[vehicle_id].bound
         return (spec.host, spec.port)
 
     def connection(self, vehicle_id: str) -> str:
-        """The bound connection string, e.g. tcp:127.0.0.1:5760."""
+        """The connection string a GCS uses for this vehicle, e.g. tcp:127.0.0.1:5760."""
         return str(self._links[vehicle_id].bound)
 
     def system_id(self, vehicle_id: str) -> int:

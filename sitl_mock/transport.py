@@ -1,10 +1,21 @@
-"""Loopback transports: a TCP server (like SITL's SERIAL0), UDP listen and UDP send.
+"""Loopback transports: a TCP server (like SITL's SERIAL0), a UDP listener, a UDP sender.
 
-Connection strings are the fleet file's: `tcp:HOST:PORT` (a server that
-accepts many clients and streams to all of them), `udp:HOST:PORT` or
-`udpin:HOST:PORT` (listen, reply to the last sender), `udpout:HOST:PORT`
-(send to that address). Only loopback hosts are accepted: the mock never
-listens on or sends to another network.
+A fleet file's `connection` is written from the ground station's side, with
+MAVProxy/mavutil-like prefixes, and gcs-bridge reads it that way. The mock
+takes the other end of the same string, so one fleet file works for both:
+
+    connection        the GCS                 the mock vehicle
+    tcp:HOST:PORT     connects to HOST:PORT   serves TCP there; every client gets every packet
+    udpin:HOST:PORT   listens on HOST:PORT    sends there (like SITL's `--out udp:HOST:PORT`)
+                                              and hears replies on its own port
+    udpout:HOST:PORT  sends to HOST:PORT      listens there, replies to the last sender
+    udp:HOST:PORT     (same as udpout)        (same as udpout)
+
+`udp:` follows gcs-bridge, where it means udpout (mavutil's own `udp:` listens).
+Port 0 asks for a free port wherever the vehicle listens (`tcp:`, `udpout:`);
+`udpin:` needs the GCS's real port. Only loopback hosts are accepted: the mock
+never listens on or sends to another network. `tcpin:` (the GCS listens for a
+TCP connection) is refused: the mock does not dial out over TCP.
 """
 
 from __future__ import annotations
@@ -29,8 +40,9 @@ log = logging.getLogger(__name__)
 
 Receiver = Callable[[bytes], None]
 Kind = Literal["tcp", "udpin", "udpout"]
-_KINDS: dict[str, Kind] = {"tcp": "tcp", "tcpin": "tcp", "udp": "udpin", "udpin": "udpin"}
-_KINDS["udpout"] = "udpout"
+# Prefixes as the GCS reads them (gcs_bridge.mavlink.transport): `udp:` is `udpout:`.
+_KINDS: dict[str, Kind] = {"tcp": "tcp", "udpin": "udpin", "udpout": "udpout", "udp": "udpout"}
+_EXPECTED = "expected tcp:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT or udp:HOST:PORT"
 
 
 class TransportError(ValueError):
@@ -39,6 +51,8 @@ class TransportError(ValueError):
 
 @dataclass(frozen=True, slots=True)
 class ConnectionSpec:
+    """A connection as the GCS names it; `str()` is the string a GCS connects with."""
+
     kind: Kind
     host: str
     port: int
@@ -46,21 +60,34 @@ class ConnectionSpec:
     def __str__(self) -> str:
         return f"{self.kind}:{self.host}:{self.port}"
 
+    @property
+    def vehicle_listens(self) -> bool:
+        """The vehicle binds HOST:PORT (tcp, udpout); for udpin it sends to HOST:PORT."""
+        return self.kind != "udpin"
+
 
 def parse_connection(text: str) -> ConnectionSpec:
-    """Parse `tcp:HOST:PORT`, `udp:`/`udpin:HOST:PORT` or `udpout:HOST:PORT` (loopback only)."""
+    """Parse a fleet file's connection string (the GCS's view; loopback hosts only)."""
     parts = text.strip().replace("://", ":").split(":")
-    if len(parts) != 3 or parts[0].lower() not in _KINDS:
+    prefix = parts[0].lower()
+    if prefix == "tcpin":
         raise TransportError(
-            f"connection {text!r}: expected tcp:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT"
+            f"connection {text!r}: tcpin (the GCS listens) is not served; "
+            "sitl-mock serves TCP, so give the GCS tcp:HOST:PORT"
         )
-    kind, host, port_text = _KINDS[parts[0].lower()], parts[1], parts[2]
+    if len(parts) != 3 or prefix not in _KINDS:
+        raise TransportError(f"connection {text!r}: {_EXPECTED}")
+    kind, host, port_text = _KINDS[prefix], parts[1], parts[2]
     try:
         port = int(port_text)
     except ValueError as exc:
         raise TransportError(f"connection {text!r}: port {port_text!r} is not a number") from exc
-    if not 0 <= port <= 65535 or (kind == "udpout" and port == 0):
+    if not 0 <= port <= 65535:
         raise TransportError(f"connection {text!r}: port {port} is out of range")
+    if kind == "udpin" and port == 0:
+        raise TransportError(
+            f"connection {text!r}: the vehicle sends to the GCS's udpin port; it cannot be 0"
+        )
     return ConnectionSpec(kind, _loopback(host, text), port)
 
 
@@ -140,16 +167,22 @@ class _Datagram(asyncio.DatagramProtocol):
         self.link = link
 
     def datagram_received(self, data: bytes, addr: tuple[str | object, int]) -> None:
-        if self.link.spec.kind == "udpin":
+        if self.link.spec.vehicle_listens:  # udpout: answer whoever spoke last
             self.link.peer = (str(addr[0]), int(addr[1]))
         self.link.receiver(data)
 
     def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable while the GCS is not listening yet: keep sending.
         log.debug("%s: %s", self.link.spec, exc)
 
 
 class UdpLink:
-    """`udpin`: listen and reply to the last sender; `udpout`: send to a fixed address."""
+    """The vehicle's end of a UDP connection, mirroring the GCS's.
+
+    `udpout:`/`udp:` (the GCS sends): bind HOST:PORT and reply to the last sender;
+    nothing is sent before the first datagram arrives. `udpin:` (the GCS listens):
+    send to HOST:PORT from an ephemeral loopback port and hear replies there.
+    """
 
     def __init__(self, spec: ConnectionSpec, receiver: Receiver) -> None:
         self.spec = spec
@@ -157,24 +190,24 @@ class UdpLink:
         self.peer: tuple[str, int] | None = None
         self._transport: asyncio.DatagramTransport | None = None
         self.bound: ConnectionSpec = spec
+        self.local_address: tuple[str, int] | None = None
 
     async def start(self) -> None:
         loop = asyncio.get_running_loop()
+        local = (self.spec.host, self.spec.port if self.spec.vehicle_listens else 0)
         try:
-            if self.spec.kind == "udpin":
-                transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _Datagram(self), local_addr=(self.spec.host, self.spec.port)
-                )
-            else:
-                self.peer = (self.spec.host, self.spec.port)
-                transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _Datagram(self), local_addr=(self.spec.host, 0)
-                )
+            transport, _ = await loop.create_datagram_endpoint(
+                lambda: _Datagram(self), local_addr=local
+            )
         except OSError as exc:
             raise TransportError(f"{self.spec}: cannot open: {exc.strerror or exc}") from exc
         self._transport = transport
-        port = transport.get_extra_info("sockname")[1]
-        self.bound = ConnectionSpec(self.spec.kind, self.spec.host, port)
+        host, port = transport.get_extra_info("sockname")[:2]
+        self.local_address = (str(host), int(port))
+        if self.spec.vehicle_listens:
+            self.bound = ConnectionSpec(self.spec.kind, self.spec.host, int(port))
+        else:
+            self.peer = (self.spec.host, self.spec.port)
 
     def send(self, packets: list[bytes]) -> None:
         if self._transport is None or self.peer is None:

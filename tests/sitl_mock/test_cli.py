@@ -14,7 +14,7 @@ import pytest
 import yaml
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from tests.sitl_mock.conftest import mav_client
+from tests.sitl_mock.conftest import GCS_COMPID, GCS_SYSID, mav_client
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -138,3 +138,66 @@ async def test_help_documents_the_options() -> None:
     assert proc.returncode == 0
     for option in ("--fleet", "--speedup", "--seed", "--loss", "--latency-ms", "--reject-uploads"):
         assert option in text
+
+
+async def test_help_states_the_connection_rule() -> None:
+    """--help says a connection is the GCS's view and what the vehicle does for each prefix."""
+    proc = await start("--help")
+    async with asyncio.timeout(20):
+        out, _ = await proc.communicate()
+    text = " ".join(out.decode().split())
+    assert "ground station's side" in text
+    for rule in (
+        "tcp:HOST:PORT the GCS connects there -> the vehicle serves TCP there",
+        "udpin:HOST:PORT the GCS listens there -> the vehicle sends there",
+        "udpout:HOST:PORT the GCS sends there -> the vehicle listens there",
+        "udp:HOST:PORT same as udpout",
+    ):
+        assert rule in text
+
+
+class _ListeningGcs(asyncio.DatagramProtocol):
+    """A GCS bound to a UDP port (udpin), answering whoever sent the last datagram."""
+
+    def __init__(self) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
+        self.inbox: asyncio.Queue[tuple[mavlink.MAVLink_message, object]] = asyncio.Queue()
+
+    def datagram_received(self, data: bytes, addr: object) -> None:
+        for msg in self.mav.parse_buffer(data) or []:
+            self.inbox.put_nowait((msg, addr))
+
+
+async def test_a_udpin_vehicle_sends_to_the_listening_gcs(tmp_path: Path) -> None:
+    """A fleet file's udpin:127.0.0.1:P makes the mock send to P, where the GCS listens."""
+    loop = asyncio.get_running_loop()
+    transport, gcs = await loop.create_datagram_endpoint(_ListeningGcs, local_addr=("127.0.0.1", 0))
+    port = transport.get_extra_info("sockname")[1]
+    doc = yaml.safe_load(FLEET.read_text())
+    doc["vehicles"][0]["connection"] = f"udpin:127.0.0.1:{port}"
+    fleet = tmp_path / "udpin.yaml"
+    fleet.write_text(yaml.safe_dump(doc))
+    proc = await start("--fleet", str(fleet), "--speedup", "5", "--base-port", "0")
+    assert proc.stdout is not None
+    try:
+        async with asyncio.timeout(20):
+            while "on udpin:" not in (line := (await proc.stdout.readline()).decode()):
+                assert line, "sitl-mock exited early"
+            assert line.strip().endswith(f"on udpin:127.0.0.1:{port}")
+            while True:
+                msg, sender = await gcs.inbox.get()
+                if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == 1:
+                    break
+            ping = mavlink.MAVLink_command_long_message(
+                1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0
+            )
+            transport.sendto(ping.pack(gcs.mav), sender)  # reply to the heartbeat's sender
+            while (await gcs.inbox.get())[0].get_type() != "COMMAND_ACK":
+                pass
+    finally:
+        transport.close()
+        if proc.returncode is None:
+            proc.send_signal(signal.SIGINT)
+        async with asyncio.timeout(15):
+            await proc.communicate()
+    assert proc.returncode == 0
