@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from planner.ao import AoSolver
@@ -65,6 +65,7 @@ def iterative_plan(
     solvers: Sequence[Solver],
     budget: Budget,
     incumbent: Plan | None = None,
+    on_plan: Callable[[SolverResult], None] | None = None,
 ) -> IterativeResult:
     """Run the chain; raise the first solver's error if no solver produced a plan.
 
@@ -88,7 +89,7 @@ def iterative_plan(
         # for them (once a first plan exists), so the improvement solvers always run.
         share = budget
         if i < len(solvers) - 1:
-            share = Budget(t0 + FIRST_SHARE * budget.remaining())
+            share = budget.share(FIRST_SHARE)
         try:
             result = solver.solve(problem, share, best.plan if best else None)
         except PlanningError as exc:
@@ -106,6 +107,8 @@ def iterative_plan(
         )
         if accepted:
             best = result
+            if on_plan is not None:
+                on_plan(result)
     if best is None:
         raise first_error or SolverTimeout("no solver ran within the budget")
     total = time.monotonic() - t_start

@@ -7,6 +7,7 @@ the incumbent plan, and returns a plan that passed the continuous-model check
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -26,15 +27,29 @@ __all__ = ["Budget", "Solver", "SolverResult", "TdoSolver", "verified"]
 
 @dataclass(frozen=True, slots=True)
 class Budget:
-    """A compute deadline on the monotonic clock."""
+    """A compute deadline on the monotonic clock, and an optional stop signal.
+
+    Setting `stop` (from any thread) ends the budget at once: the anytime
+    property of Algorithm 1 is that the chain then returns its incumbent.
+    """
 
     deadline: float
+    stop: threading.Event | None = None
 
     @staticmethod
-    def seconds(s: float) -> Budget:
-        return Budget(time.monotonic() + s)
+    def seconds(s: float, stop: threading.Event | None = None) -> Budget:
+        return Budget(time.monotonic() + s, stop)
+
+    def share(self, fraction: float) -> Budget:
+        """The first `fraction` of what is left, with the same stop signal."""
+        return Budget(time.monotonic() + fraction * self.remaining(), self.stop)
+
+    def stopped(self) -> bool:
+        return self.stop is not None and self.stop.is_set()
 
     def remaining(self) -> float:
+        if self.stopped():
+            return 0.0
         return max(0.0, self.deadline - time.monotonic())
 
     def expired(self) -> bool:
@@ -89,7 +104,9 @@ class TdoSolver:
         info: dict[str, object] = {}
         candidates: list[DiscreteTrajectory] = []
         try:
-            result = solve_tdo(system, budget.deadline, warm=warm, seed=self.seed)
+            result = solve_tdo(
+                system, budget.deadline, warm=warm, seed=self.seed, stopped=budget.stopped
+            )
             candidates.append(result.trajectory)
             info["horizon"] = result.horizon
             info["proven_optimal"] = result.proven_optimal

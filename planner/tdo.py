@@ -39,7 +39,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import z3
@@ -579,7 +579,11 @@ class _Model:
 
 
 def _neighbourhoods(
-    model: _Model, best: DiscreteTrajectory, deadline: float, checks: list[TdoCheck]
+    model: _Model,
+    best: DiscreteTrajectory,
+    deadline: float,
+    checks: list[TdoCheck],
+    stopped: Callable[[], bool] = lambda: False,
 ) -> DiscreteTrajectory | None:
     """Large-neighbourhood search: keep some vehicles on the incumbent, let Z3 re-plan the rest.
 
@@ -594,7 +598,7 @@ def _neighbourhoods(
     ]
     for free in free_sets:
         left = deadline - time.monotonic()
-        if left <= 0:
+        if left <= 0 or stopped():
             return None
         fixed: list[z3.BoolRef] = []
         for u in model.uavs:
@@ -633,6 +637,7 @@ def solve_tdo(
     warm: DiscreteTrajectory | None = None,
     max_horizon: int | None = None,
     seed: int = 0,
+    stopped: Callable[[], bool] = lambda: False,
 ) -> TdoResult:
     """The smallest-horizon plan Z3 finds before `deadline` (a `time.monotonic()` instant).
 
@@ -650,7 +655,7 @@ def solve_tdo(
 
     def run(k: int, share: float) -> str:
         left = deadline - time.monotonic()
-        if left <= 0:
+        if left <= 0 or stopped():
             return "unknown"
         t0 = time.monotonic()
         r = model.check(k, min(left, max(0.5, share * left)))
@@ -683,9 +688,9 @@ def solve_tdo(
         raise InfeasibleError(f"no plan of at most {k_max} steps exists in the sampled system")
 
     proven = False
-    while best.horizon > lowest_open and time.monotonic() < deadline:
+    while best.horizon > lowest_open and time.monotonic() < deadline and not stopped():
         # Neighbourhoods of the incumbent first (fast), then the whole team.
-        improved = _neighbourhoods(model, best, deadline, checks)
+        improved = _neighbourhoods(model, best, deadline, checks, stopped)
         if improved is not None:
             best = improved
             continue
