@@ -99,6 +99,7 @@ def plan_step(req: StepRequest) -> StepResult:
     """One step of Algorithm 2, in a worker process: new plan, shifted incumbent, both checked."""
     t0 = time.monotonic()
     shifted_s = None
+    shifted: Plan | None = None
     if req.incumbent is not None:
         try:
             sites = [s.id for s in req.problem.sites]
@@ -107,9 +108,13 @@ def plan_step(req: StepRequest) -> StepResult:
             shifted_s = shifted.mission_time_s
         except (PlanningError, ValueError) as exc:
             log.info("shifted incumbent dropped: %s", exc)
+            shifted = None
     try:
         chain = make_solvers(req.solvers)
-        result = iterative_plan(req.problem, chain, Budget.seconds(req.budget_s))
+        # The shifted incumbent seeds the chain, so re-timing and AO can improve it even
+        # when the constructive solvers find nothing from a mid-mission state.
+        seed = shifted if shifted_s is not None else None
+        result = iterative_plan(req.problem, chain, Budget.seconds(req.budget_s), incumbent=seed)
         verified(result.plan, req.problem)  # the chain checks; never upload on its word alone
     except PlanningError as exc:
         return StepResult(None, shifted_s, (), time.monotonic() - t0, str(exc))

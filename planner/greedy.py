@@ -147,14 +147,46 @@ def construct_candidates(
 def construct_discrete(
     system: SampledSystem, params: GreedyParams = GreedyParams()
 ) -> DiscreteTrajectory:
-    """The better of two constructive passes (see `construct_pass`)."""
-    first = construct_pass(system, params=params)
-    routes = {g: [st.node for st in steps] for g, steps in first.ugv.items()}
+    """The better of two constructive passes (see `construct_pass`).
+
+    If the first pass gets stuck (say a UAV in the air cannot reach a depot on
+    what it has left), the second still runs, with the UGVs' routes driven by
+    their own rules alone, so UAVs may plan to meet a UGV.
+    """
+    try:
+        first: DiscreteTrajectory | None = construct_pass(system, params=params)
+    except InfeasibleError:
+        first = None
+    if first is not None:
+        routes = {g: [st.node for st in steps] for g, steps in first.ugv.items()}
+    else:
+        routes = _ugv_alone_routes(system, params)
     try:
         second = construct_pass(system, ugv_routes=routes, params=params)
     except InfeasibleError:
+        if first is None:
+            raise
         return first
-    return second if second.horizon < first.horizon else first
+    return second if first is None or second.horizon < first.horizon else first
+
+
+def _ugv_alone_routes(system: SampledSystem, params: GreedyParams) -> dict[str, list[int]]:
+    """Each UGV's route if it drove to road sites by its own rule, nobody else visiting any."""
+    s = system
+    k_max = s.problem.settings.max_horizon_steps
+    routes: dict[str, list[int]] = {}
+    for a in s.problem.ugvs:
+        g = _Ugv(a.id, s.start_node[a.id], s.ugv_levels[a.id].start)
+        remaining = {site for site in s.site_road_node}
+        route = [g.node]
+        for _ in range(k_max):
+            remaining.discard(next((x for x, n in s.site_road_node.items() if n == g.node), ""))
+            if not remaining:
+                break
+            g.node = _ugv_choice(s, g, remaining, set(), params.ugv_far_weight)
+            route.append(g.node)
+        routes[a.id] = route
+    return routes
 
 
 def _reach_charging(
