@@ -132,7 +132,7 @@ async def test_copter_heartbeat_flavour_and_rates(mavlink_fleet: FleetConfig) ->
 
 async def test_rover_over_udp_is_arduprover(mavlink_fleet: FleetConfig) -> None:
     """A rover listening on UDP is reached with udp:HOST:PORT and detected as ArduRover."""
-    conns = {"ugv1": "udpin:127.0.0.1:0"}
+    conns = {"ugv1": "udpout:127.0.0.1:0"}
     async with MockFleet(mavlink_fleet, speedup=20, base_port=0, connections=conns) as fleet:
         host, port = fleet.address("ugv1")
         async with MavlinkLink(f"udp:{host}:{port}", fleet.system_id("ugv1")) as link:
@@ -147,7 +147,7 @@ async def test_udpin_link_hears_a_vehicle_sending_to_it(mavlink_fleet: FleetConf
     async with MavlinkLink("udpin:127.0.0.1:0", 3) as link:
         address = link.local_address
         assert address is not None
-        conns = {"ugv1": f"udpout:127.0.0.1:{address[1]}"}
+        conns = {"ugv1": f"udpin:127.0.0.1:{address[1]}"}
         async with MockFleet(mavlink_fleet, speedup=20, base_port=0, connections=conns) as fleet:
             await link.wait_heartbeat(timeout=5)
             assert link.flavour is ARDUROVER
