@@ -58,6 +58,7 @@ RENDEZVOUS_M = 10.0  # the UGV must be this close under a UAV waiting to land on
 STILL_MPS = 0.3
 AT_POINT_M = 15.0  # a vehicle this close to a hold / loiter point has arrived
 ENERGY_TOL = 0.003  # of capacity: a departure energy reached within this counts as reached
+HOVER_FLOOR = 0.08  # of capacity: a UAV waiting in the air for a UGV lands below this
 TAKEOFF_S = 120.0  # vehicle seconds allowed for leaving the ground after MISSION_START
 LANDING_S = 600.0  # vehicle seconds allowed for a commanded landing
 ATTEMPTS = 5
@@ -275,7 +276,26 @@ class UavExecutor(_Executor):
                 and self._still(r.ugv)
             )
 
-        await self.hub.until(ugv_here)
+        def running_low() -> bool:
+            # Hovering for a UGV that does not come must not empty the battery: below this
+            # floor the UAV lands where it is, and the next replan starts from there.
+            return self.hub.energy_j(self.id) <= HOVER_FLOOR * self.capacity
+
+        await self.hub.until(lambda: ugv_here() or running_low())
+        if not ugv_here():
+            self.hub.event(
+                "landed_waiting",
+                vehicle=self.id,
+                ugv=r.ugv,
+                energy_j=round(self.hub.energy_j(self.id)),
+            )
+            tel = self.hub.latest[self.id]
+            lat, lon = tel.lat or r.lat, tel.lon or r.lon
+            await self._retrying("land", lambda: self.vehicle.land_at(lat, lon))
+            await self.hub.until(lambda: not self.hub.airborne(self.id), LANDING_S)
+            self.hub.replan_requested = True  # off the plan: plan from where it landed
+            self.hub.poke()
+            return
         self.hub.set_phase(self.id, "landing")
         u = self.hub.latest[r.ugv]
         lat, lon = u.lat or r.lat, u.lon or r.lon

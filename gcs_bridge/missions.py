@@ -25,7 +25,7 @@ Semantics chosen where the issue is silent:
   re-simulated energy just before it.
 * `move` segments shorter than 1 m and `hover` segments become
   NAV_LOITER_TIME (whole seconds); DO_CHANGE_SPEED is emitted when the planned
-  speed changes by more than 0.05 m/s, clamped to [0.5 m/s, max speed].
+  speed changes by more than 0.05 m/s, clamped to [0.5 m/s, 99.7 % of max speed].
 * Coordinates are rounded to what MISSION_ITEM_INT carries (1e-7 degree) and
   parameters to 1e-3, so re-deriving the missions of an unchanged plan gives
   equal items and `missions_changed` sees no change.
@@ -90,6 +90,7 @@ MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 
 SPEED_TYPE_GROUND = 1.0  # DO_CHANGE_SPEED param1
 MIN_SPEED_MPS = 0.5  # autopilots treat tiny speeds as "no change"; arriving early is safe
+SPEED_MARGIN = 0.003  # commanded speeds stay this fraction under the vehicle's limit
 SPEED_STEP_MPS = 0.05
 STILL_M = 1.0  # a move shorter than this is a hover
 TIME_TOL_S = 1.0  # rendezvous closer in time than this are one UGV hold
@@ -294,7 +295,10 @@ class _Context:
         return (round(lat, 7), round(lon, 7))
 
     def speed(self, vid: str, v: float) -> float:
-        return round(min(self.vehicle(vid).max_speed_mps, max(MIN_SPEED_MPS, v)), 3)
+        # Command a hair under the limit: an autopilot tracking exactly the limit shows up in
+        # telemetry (1 cm, 1 ms resolution) as just over it, and the executed record is checked.
+        top = self.vehicle(vid).max_speed_mps * (1.0 - SPEED_MARGIN)
+        return round(min(top, max(MIN_SPEED_MPS, v)), 3)
 
 
 def _r3(v: float) -> float:
