@@ -35,7 +35,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal, cast
 
 import numpy as np
@@ -207,6 +207,15 @@ class ExecutedRecorder:
         vtype = self._types[vid]
         xy = np.array([_ride_position(s, built) for s in track], dtype=float)
         ugvs = frozenset(v.id for v in self.fleet.ugvs)
+        # A UAV touching down on a UGV is where it touched down (within the dock radius of the
+        # UGV), not where the UGV's record puts it: taking the UGV's place at once would show a
+        # jump faster than any UAV flies.
+        radius = self.fleet.rules.dock_radius_m
+        for i in range(1, len(track)):
+            s, prev = track[i], track[i - 1]
+            touchdown = s.mode == "dock" and s.host in ugvs and prev.mode in ("move", "hover")
+            if touchdown and math.dist(xy[i - 1], xy[i]) <= radius:
+                xy[i] = xy[i - 1]
         c = _Compressor(track, xy, set(marks), self.position_tol_m - _ROUNDING_M, vtype, ugvs)
         out: list[Breakpoint] = []
         first = track[0]
@@ -215,7 +224,30 @@ class ExecutedRecorder:
         for i, mode in c.breakpoints():
             s = track[i]
             out.append(self._bp(s.t, xy[i], mode, s, marks.get(i)))
+        if vtype == "uav":
+            out = self._touchdowns(vid, out, ugvs)
         return VehiclePlan(vid, vtype, first.energy_j, tuple(out))
+
+    def _touchdowns(
+        self, vid: str, out: list[Breakpoint], ugvs: frozenset[str]
+    ) -> list[Breakpoint]:
+        """A touch-down on a UGV starts where the UAV came down, not where the UGV is.
+
+        An autopilot (and the mock) counts a landing within the dock radius of a UGV as a
+        landing on it; taking the UGV's position at that instant would record a jump faster
+        than the UAV flies. The dock's first breakpoint stays within the dock radius.
+        """
+        vmax = self.fleet.vehicle(vid).max_speed_mps
+        radius = self.fleet.rules.dock_radius_m
+        fixed = list(out)
+        for i in range(1, len(fixed)):
+            a, b = fixed[i - 1], fixed[i]
+            if b.mode != "dock" or b.host not in ugvs or a.mode != "move":
+                continue
+            d = math.dist((a.x, a.y), (b.x, b.y))
+            if d <= radius and d > vmax * (b.t - a.t):
+                fixed[i] = replace(b, x=a.x, y=a.y, lat=a.lat, lon=a.lon)
+        return fixed
 
     def _bp(
         self, t: float, p: np.ndarray, mode: Mode, s: Sample, site: str | None = None

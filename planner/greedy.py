@@ -515,6 +515,10 @@ def _uav_choice(
         hovering = act is UavAction.STAY and u.node not in depot_nodes and lv.landed_cost > 0
         if best_cost <= spare and not hovering:
             return act, q, None
+    # A docked UAV with nothing to do stays on its UGV: hopping off where the UGV stands would
+    # leave it on the ground where a ground station cannot easily pick it up again.
+    if u.host is not None and any(g.id == u.host for g in ugvs):
+        return UavAction.DOCK, s.ugv_to_uav[ugv_next[u.host]], u.host
     # Nothing to do from here: ride a UGV standing here, it may carry the UAV closer to work.
     for g in ugvs:
         if s.ugv_to_uav[g.node] == u.node and free_pad(g) and ugv_next[g.id] != g.node:

@@ -14,6 +14,7 @@ import math
 import os
 import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import aiomqtt
@@ -71,10 +72,20 @@ def check_records(record: Path, fleet: FleetConfig) -> dict[str, object]:
     for v in fleet.uavs:
         assert tracks[v.id]["landed"] == MAV_LANDED_STATE_ON_GROUND, v.id
         assert tracks[v.id]["armed"] is False, v.id
-    # The executed record passes the verifier; exactly, but for speeds within 1 % (sampling).
+    # The executed record passes the verifier, exactly but for two sampling artefacts of a
+    # record built from 1 Hz telemetry: speeds within 1 %, and the record's own energy readings
+    # (beliefs), which are checked against the tlogs above instead.
     executed = Plan.load(record / "executed.json")
     exact = verify(executed, fleet, world)
-    assert {v.kind for v in exact.violations} <= {ViolationKind.SPEED}, exact.violations
+    allowed = {ViolationKind.SPEED, ViolationKind.BELIEF}
+    assert {v.kind for v in exact.violations} <= allowed, exact.violations
+    executed = replace(
+        executed,
+        vehicles=tuple(
+            replace(vp, timeline=tuple(replace(bp, energy_j=None) for bp in vp.timeline))
+            for vp in executed.vehicles
+        ),
+    )
     tolerant = fleet.model_copy(
         update={
             "vehicles": [

@@ -66,15 +66,19 @@ def test_replayed_plan_verifies_with_its_coverage(tiny: FleetConfig) -> None:
 
 
 def test_docked_uav_breakpoints_are_the_ugvs_positions(tiny: FleetConfig) -> None:
-    """uav1 rides ugv1: its dock starts and ends where the UGV's record is at those times."""
+    """uav1 rides ugv1: its dock ends where the UGV's record is; it starts where it touched
+    down, within the dock radius of the UGV (the record shows no jump faster than it flies)."""
     executed = replay(Plan.load(DATA / "tiny-plan.json"), tiny, 1.0).to_plan()
     sim = simulate(executed, tiny, World.from_fleet(tiny))
     uav = executed.vehicle("uav1")
-    docks = [s for s in segments_of(uav) if s.mode == "dock" and s.host == "ugv1"]
+    segs = segments_of(uav)
+    docks = [s for s in segs if s.mode == "dock" and s.host == "ugv1"]
     assert docks
     for s in docks:
-        for t, p in ((s.t0, s.p0), (s.t1, s.p1)):
-            assert math.dist(p, sim.position_at("ugv1", t)) < 1e-6
+        assert math.dist(s.p1, sim.position_at("ugv1", s.t1)) < 1e-6
+        assert math.dist(s.p0, sim.position_at("ugv1", s.t0)) <= tiny.rules.dock_radius_m
+    vmax = tiny.vehicle("uav1").max_speed_mps
+    assert all(s.speed <= vmax * 1.001 for s in segs if s.mode == "move")
 
 
 def test_straight_constant_speed_and_stationary_runs_compress(tiny: FleetConfig) -> None:
