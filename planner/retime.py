@@ -204,10 +204,9 @@ def _timelines(
             if v.type == "ugv":
                 new += [bp, Breakpoint(t0 + dash, b.x, b.y, "wait")]
                 continue
-            assert_uav = spec
-            if assert_uav is None:
+            if spec is None:
                 raise PlanningError(f"{v.id} has no UAV spec")
-            _, option = flight_energy(assert_uav, rules, d, t1 - t0)
+            _, option = flight_energy(spec, rules, d, t1 - t0)
             if option is FlightOption.CRUISE:
                 new.append(bp)
             elif option is FlightOption.DASH_HOVER:

@@ -295,13 +295,13 @@ def build_sampled_system(
 
     uav_neighbours, uav_levels = {}, {}
     for agent in problem.uavs:
-        assert_spec = _uav_spec(agent)
-        reach = assert_spec.max_speed_mps * step
+        spec = _uav_spec(agent)
+        reach = spec.max_speed_mps * step
         uav_neighbours[agent.id] = tuple(
             tuple(int(q) for q in np.flatnonzero((uav_dist[p] <= reach + 1e-6) & (uav_dist[p] > 0)))
             for p in range(len(air))
         )
-        uav_levels[agent.id] = _uav_levels(problem, agent, assert_spec, rules, step)
+        uav_levels[agent.id] = _uav_levels(problem, agent, spec, rules, step)
 
     ugv_neighbours, ugv_levels, ugv_edge_cost = {}, {}, {}
     for agent in problem.ugvs:

@@ -85,7 +85,8 @@ class RoadNetwork:
             if best is None or d < best[0]:
                 q = seg.interpolate(seg.project(Point(p)))
                 best = (d, a, b, (float(q.x), float(q.y)))
-        assert best is not None
+        if best is None:
+            raise ValueError("the road network has no segments")
         _, a, b, q = best
         for node in (a, b):
             if math.dist(node, q) < _SNAP_M:
