@@ -73,7 +73,7 @@ from gcs_bridge.execution import to_wire
 from gcs_bridge.live import StepRequest, plan_step, warm_up
 from gcs_bridge.mavlink import DEFAULT_RATES_HZ, Telemetry, Vehicle, open_vehicle
 from gcs_bridge.missions import plan_to_missions
-from gcs_bridge.mockproc import parse_startup_line
+from gcs_bridge.mockproc import parse_startup_line, terminate
 from planner.problem import PlanningProblem
 from planner.world import World
 from vehicle_models.fleet import FleetConfig, load_fleet, parse_fleet
@@ -176,17 +176,8 @@ class MockChild:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._drain
         proc, self._proc = self._proc, None
-        if proc is None or proc.returncode is not None:
-            return
-        with contextlib.suppress(ProcessLookupError):
-            proc.terminate()
-        try:
-            async with asyncio.timeout(10.0):
-                await proc.wait()
-        except TimeoutError:
-            with contextlib.suppress(ProcessLookupError):
-                proc.kill()
-            await proc.wait()
+        if proc is not None:
+            await terminate(proc)
 
     def cpu_s(self) -> float | None:
         """User + system CPU seconds of the mock so far (Linux /proc), or None."""

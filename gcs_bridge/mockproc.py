@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["MockProcess", "MockStartError", "parse_startup_line"]
+__all__ = ["MockProcess", "MockStartError", "parse_startup_line", "terminate"]
 
 _LINE = re.compile(
     r"^sitl-mock: (?P<id>\S+) sysid (?P<sysid>\d+) \((?P<kind>\w+)\) on (?P<conn>\S+)$"
@@ -140,18 +140,25 @@ class MockProcess:
 
     async def _stop(self) -> None:
         proc, self._proc = self._proc, None
-        if proc is not None and proc.returncode is None:
-            with contextlib.suppress(ProcessLookupError):
-                proc.terminate()
-            try:
-                async with asyncio.timeout(10.0):
-                    await proc.wait()
-            except TimeoutError:
-                with contextlib.suppress(ProcessLookupError):
-                    proc.kill()
-                await proc.wait()
+        if proc is not None:
+            await terminate(proc)
         if self._drain is not None:
             self._drain.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self._drain
             self._drain = None
+
+
+async def terminate(proc: asyncio.subprocess.Process, grace_s: float = 10.0) -> None:
+    """SIGTERM a child (sitl-mock exits cleanly on it), SIGKILL it after `grace_s`."""
+    if proc.returncode is not None:
+        return
+    with contextlib.suppress(ProcessLookupError):
+        proc.terminate()
+    try:
+        async with asyncio.timeout(grace_s):
+            await proc.wait()
+    except TimeoutError:
+        with contextlib.suppress(ProcessLookupError):
+            proc.kill()
+        await proc.wait()
