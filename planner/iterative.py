@@ -20,6 +20,7 @@ from planner.plan import Plan, SolverRecord
 from planner.problem import PlanningProblem
 from planner.retime import RetimeSolver
 from planner.solvers import Budget, Solver, SolverResult, TdoSolver, verified
+from planner.sortie import SortieSolver
 from planner.verify import VerificationReport
 
 __all__ = ["IterativeResult", "UnknownSolver", "iterative_plan", "make_solvers"]
@@ -38,6 +39,7 @@ SOLVERS: dict[str, type] = {
     "retime": RetimeSolver,
     "ao": AoSolver,
     "greedy": ConstructiveSolver,
+    "sortie": SortieSolver,
 }
 
 
