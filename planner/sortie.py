@@ -84,6 +84,10 @@ class SortieSolver:
                     )
             if best is not None and budget.expired():
                 break
+        if incumbent is not None and (best is None or incumbent.mission_time_s < best.objective_s):
+            # never worse than what it was handed (as AO): the incumbent itself, if it checks
+            with contextlib.suppress(VerificationFailed):
+                return SolverResult(incumbent, verified(incumbent, problem), {"incumbent": True})
         if best is None:
             raise VerificationFailed("; ".join(failures[:3]) or "no feasible route set found")
         return best

@@ -52,7 +52,7 @@ SPEED_MARGIN_MPS = 0.02  # plan times are rounded to 1 ms
 ENERGY_MARGIN = 0.002  # of a UAV's capacity, kept back from every sortie
 UGV_SPEED_MARGIN_MPS = 0.01
 _T_TOL = 1e-6
-_RIDE_SCAN_S = 40.0
+_GROUND_PAD_S = 0.01  # a ground stay is never shorter than its landing and take-off
 
 
 @dataclass(frozen=True)
@@ -466,7 +466,7 @@ class Decoder:
         )
         if st.where in ("depot", "landed"):
             charges = st.where == "depot" and self.depots[st.host].charges_uavs  # type: ignore[index]
-            t_off = max(st.t + r.takeoff_time_s, st.charge_from + r.takeoff_time_s)
+            t_off = max(st.t, st.charge_from) + r.takeoff_time_s + _GROUND_PAD_S
             need, _, _ = self._sortie_need(uid, sites, st.p, t_off, ugvs)
             need += r.takeoff_energy_j
             e = st.e
@@ -512,7 +512,7 @@ class Decoder:
             need, _, _ = self._sortie_need(uid, sites, g.pos(tau), tau, ugvs)
             return e - need, e
 
-        t_min = c0 + r.takeoff_time_s
+        t_min = c0 + r.takeoff_time_s + _GROUND_PAD_S
         if self.parked_only:
             t_min = max(t_min, g.moving_until + r.takeoff_time_s + 0.5)  # after rounding, too
         full_t = spec.time_to_charge(st.e, spec.capacity_j * 0.999)
@@ -753,7 +753,11 @@ class Decoder:
                 vehicles.append(VehiclePlan(v.id, "ugv", start.energy_j, tl))
             else:
                 u = dec.uavs[v.id]
-                tl = _timeline(u.bps, t_end)
+                last = u.bps[-1]
+                end_at = None
+                if last[2] == "dock" and last[3] in dec.ugvs:
+                    end_at = dec.ugvs[last[3]].pos(t_end)  # it rides its host to the end
+                tl = _timeline(u.bps, t_end, end_at)
                 vehicles.append(VehiclePlan(v.id, "uav", start.energy_j, tl))
         draft = Plan(
             scenario=self.world.scenario,
@@ -803,7 +807,9 @@ def _ceil_ms(t: float) -> float:
 
 
 def _timeline(
-    pts: Iterable[tuple[float, XY, Mode, str | None, int | None]], t_end: float
+    pts: Iterable[tuple[float, XY, Mode, str | None, int | None]],
+    t_end: float,
+    end_at: XY | None = None,
 ) -> tuple[Breakpoint, ...]:
     """Breakpoints rounded up to whole milliseconds (never faster than planned), closed at t_end."""
     out: list[Breakpoint] = []
@@ -824,9 +830,8 @@ def _timeline(
     last = out[-1]
     if last.mode == "move":
         raise ValueError("a timeline cannot end moving")
-    out.append(
-        Breakpoint(t_end, last.x, last.y, "end", host=last.host if last.mode == "dock" else None)
-    )
+    x, y = (last.x, last.y) if end_at is None else end_at
+    out.append(Breakpoint(t_end, x, y, "end", host=last.host if last.mode == "dock" else None))
     return tuple(out)
 
 
