@@ -2,21 +2,15 @@
 
 The bridge adds one sample per vehicle telemetry update; `to_plan` turns the
 samples into breakpoints any plan consumer (verifier, plots) reads. The
-compression is conservative for the verifier by construction:
+record is meant to pass every check of the continuous-model verifier: how
+each vehicle's samples become segments (compression, snapped stationary
+drift, where landings, touch-downs and take-offs go, speed repair, and why
+the energy beliefs stay at or under the re-simulated energy) is
+`gcs_bridge.timeline`. Here:
 
-* Every breakpoint is a sample (its time and position), so a `move` segment
-  from sample i to sample j has speed |p_j - p_i| / (t_j - t_i), at most the
-  fastest observed step between them (triangle inequality): the record never
-  moves faster than the vehicle was seen to.
-* A segment is kept only if every sample it spans lies within
-  `position_tol_m` (5 m) of the segment's position at that sample's time.
-* A stationary segment (`hover`, `landed`, `wait`, a `dock` on a depot) ends
-  within 0.9 m of where it starts (the verifier allows 1 m); a stationary run
-  that drifts more is split, with `move` segments where it jumps. For a UAV
-  that over-states its energy use, never under-states it.
-* A UAV docked on a UGV rides on it: its samples take the position of the
-  UGV's compressed record at their times, so the dock's breakpoints are the
-  UGV's positions at its start and end (plan-format rule 3).
+* UGVs are built first: a UAV docked on a UGV rides on it, so its samples
+  take the position of the UGV's record at their times, and its dock's
+  breakpoints are the UGV's positions (plan-format rule 3).
 * The first sample that visits each task site (within the visit radius) is a
   breakpoint tagged with the site, so the verifier sees every visit the
   samples saw, at the same time.
@@ -25,9 +19,9 @@ Semantics chosen where the issue is silent: a vehicle whose first sample is
 after t = 0 stands still at its first position from t = 0 (a sample within
 0.01 s of an earlier one, or of t = 0, is merged into it, which keeps
 breakpoint times strictly increasing at the plan file's millisecond
-precision); breakpoints carry the measured `energy_j`, so the verifier's
-belief check compares the battery with the power model; vehicles without
-samples are left out of the plan.
+precision); breakpoints carry the measured `energy_j` (BATTERY_STATUS), so
+the verifier's belief check compares the battery with the power model;
+vehicles without samples are left out of the plan.
 """
 
 from __future__ import annotations
@@ -35,37 +29,20 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, replace
-from typing import Literal, cast
+from dataclasses import replace
 
-import numpy as np
-
+from gcs_bridge.timeline import MERGE_S, Limits, ModeHint, Sample, build_timeline
 from planner.implementation import segments_of
 from planner.plan import Breakpoint, Mode, Plan, SolverRecord, TaskSitePoint, VehiclePlan
 from planner.world import RoadNetwork
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame
+from vehicle_models.power import UavPowerCurve
 
 __all__ = ["ExecutedRecorder", "ModeHint", "Sample"]
 
-ModeHint = Literal["move", "hover", "landed", "wait", "dock"]
 _UAV_HINTS = frozenset({"move", "hover", "landed", "dock"})
 _UGV_HINTS = frozenset({"move", "wait"})
-STILL_TOL_M = 0.9  # the verifier's stationary tolerance is 1 m; keep a margin for rounding
-MERGE_S = 0.01
-_ROUNDING_M = 0.01  # plan files keep millimetres
-
-
-@dataclass(frozen=True, slots=True)
-class Sample:
-    """One telemetry sample in mission time and local metres."""
-
-    t: float
-    x: float
-    y: float
-    energy_j: float
-    mode: ModeHint
-    host: str | None = None
 
 
 class ExecutedRecorder:
@@ -205,58 +182,48 @@ class ExecutedRecorder:
         built: dict[str, VehiclePlan],
     ) -> VehiclePlan:
         vtype = self._types[vid]
-        xy = np.array([_ride_position(s, built) for s in track], dtype=float)
         ugvs = frozenset(v.id for v in self.fleet.ugvs)
-        # A UAV touching down on a UGV is where it touched down (within the dock radius of the
-        # UGV), not where the UGV's record puts it: taking the UGV's place at once would show a
-        # jump faster than any UAV flies.
-        radius = self.fleet.rules.dock_radius_m
-        for i in range(1, len(track)):
-            s, prev = track[i], track[i - 1]
-            touchdown = s.mode == "dock" and s.host in ugvs and prev.mode in ("move", "hover")
-            if touchdown and math.dist(xy[i - 1], xy[i]) <= radius:
-                xy[i] = xy[i - 1]
-        c = _Compressor(track, xy, set(marks), self.position_tol_m - _ROUNDING_M, vtype, ugvs)
-        out: list[Breakpoint] = []
+        body = build_timeline(
+            vtype,
+            track,
+            marks=marks,
+            ugvs=ugvs,
+            ride_at=lambda host, t: _ride_position(host, t, built),
+            dock_radius_m=self.fleet.rules.dock_radius_m,
+            tol_m=self.position_tol_m,
+            limits=self._limits(vid),
+            vehicle_id=vid,
+        )
         first = track[0]
+        e0 = first.energy_j
         if first.t > 0.0:
-            out.append(self._bp(0.0, xy[0], _still_mode(first, vtype), first))
-        for i, mode in c.breakpoints():
-            s = track[i]
-            out.append(self._bp(s.t, xy[i], mode, s, marks.get(i)))
-        if vtype == "uav":
-            out = self._touchdowns(vid, out, ugvs)
-        return VehiclePlan(vid, vtype, first.energy_j, tuple(out))
+            mode = _still_mode(first, vtype)
+            host = first.host if mode == "dock" else None
+            body.insert(0, replace(body[0], t=0.0, mode=mode, host=host, site=None))
+            # Standing still from t = 0 costs what the first sample's mode costs: the vehicle
+            # had that much more at t = 0 (a dock's charge is left out: the record then gains
+            # less than the battery did, which keeps the beliefs conservative).
+            e0 = min(self.fleet.vehicle(vid).battery_j, e0 + self._still_power(vid, mode) * first.t)
+        return VehiclePlan(vid, vtype, e0, tuple(self._geodetic(bp) for bp in body))
 
-    def _touchdowns(
-        self, vid: str, out: list[Breakpoint], ugvs: frozenset[str]
-    ) -> list[Breakpoint]:
-        """A touch-down on a UGV starts where the UAV came down, not where the UGV is.
+    def _still_power(self, vid: str, mode: Mode) -> float:
+        """Pe_a(0) hovering, Pe_g(0) waiting (Eqs. airpower, gndpower); 0 landed or docked."""
+        v = self.fleet.vehicle(vid)
+        if mode == "hover":
+            return self.fleet.uav_spec(v).power.hover_w()
+        if mode == "wait":
+            return self.fleet.ugv_spec(v).power.power_w(0.0)
+        return 0.0
 
-        An autopilot (and the mock) counts a landing within the dock radius of a UGV as a
-        landing on it; taking the UGV's position at that instant would record a jump faster
-        than the UAV flies. The dock's first breakpoint stays within the dock radius.
-        """
-        vmax = self.fleet.vehicle(vid).max_speed_mps
-        radius = self.fleet.rules.dock_radius_m
-        fixed = list(out)
-        for i in range(1, len(fixed)):
-            a, b = fixed[i - 1], fixed[i]
-            if b.mode != "dock" or b.host not in ugvs or a.mode != "move":
-                continue
-            d = math.dist((a.x, a.y), (b.x, b.y))
-            if d <= radius and d > vmax * (b.t - a.t):
-                fixed[i] = replace(b, x=a.x, y=a.y, lat=a.lat, lon=a.lon)
-        return fixed
+    def _limits(self, vid: str) -> Limits:
+        v = self.fleet.vehicle(vid)
+        if v.type != "uav":
+            return Limits(v.max_speed_mps)
+        return Limits(v.max_speed_mps, _hover_speed(self.fleet.uav_spec(v).power, v.max_speed_mps))
 
-    def _bp(
-        self, t: float, p: np.ndarray, mode: Mode, s: Sample, site: str | None = None
-    ) -> Breakpoint:
-        x, y = float(p[0]), float(p[1])
-        lat, lon, _ = self.frame.to_geodetic(x, y)
-        host = s.host if mode in ("dock", "end") else None
-        return Breakpoint(t, x, y, mode, host=host, energy_j=s.energy_j, site=site,
-                          lat=round(lat, 7), lon=round(lon, 7))  # fmt: skip
+    def _geodetic(self, bp: Breakpoint) -> Breakpoint:
+        lat, lon, _ = self.frame.to_geodetic(bp.x, bp.y)
+        return replace(bp, lat=round(lat, 7), lon=round(lon, 7))
 
 
 def _clean(samples: Sequence[Sample]) -> list[Sample]:
@@ -271,124 +238,30 @@ def _clean(samples: Sequence[Sample]) -> list[Sample]:
     return out
 
 
-def _ride_position(s: Sample, built: dict[str, VehiclePlan]) -> tuple[float, float]:
-    """A UAV docked on a UGV is where the UGV's record is (it rides along)."""
-    if s.mode != "dock" or s.host not in built:
-        return (s.x, s.y)
-    segs = segments_of(built[s.host])
-    if not segs or s.t >= segs[-1].t1:
-        end = built[s.host].timeline[-1]
+def _ride_position(
+    host: str, t: float, built: dict[str, VehiclePlan]
+) -> tuple[float, float] | None:
+    """Where the UGV `host`'s record is at t (None if it has no record)."""
+    if host not in built:
+        return None
+    segs = segments_of(built[host])
+    if not segs or t >= segs[-1].t1:
+        end = built[host].timeline[-1]
         return (end.x, end.y)
-    k = max(0, bisect.bisect_right([g.t0 for g in segs], s.t) - 1)
-    return segs[k].point_at(s.t)
+    k = max(0, bisect.bisect_right([g.t0 for g in segs], t) - 1)
+    return segs[k].point_at(t)
+
+
+def _hover_speed(power: UavPowerCurve, vmax: float) -> float | None:
+    """The fastest speed up to vmax at which Pe_a(v) <= Pe_a(0) (Eq. airpower), on a 1 cm/s grid."""
+    hover = power.hover_w()
+    for k in range(int(vmax * 100.0), 0, -1):
+        if power.power_w(k / 100.0) <= hover:
+            return k / 100.0
+    return None
 
 
 def _still_mode(s: Sample, vtype: str) -> Mode:
     if s.mode in ("landed", "wait", "dock", "hover"):
         return s.mode
     return "hover" if vtype == "uav" else "wait"
-
-
-def _class_key(s: Sample, ugvs: frozenset[str]) -> tuple[str, str | None]:
-    """Samples of one key form a run: flying, landed, waiting, docked on a depot, riding a UGV."""
-    if s.mode in ("move", "hover"):
-        return ("air", None)
-    if s.mode == "dock":
-        return ("ride" if s.host in ugvs else "dock", s.host)
-    return (s.mode, None)
-
-
-class _Compressor:
-    """Greedy longest valid segments over runs of samples of one kind."""
-
-    def __init__(
-        self,
-        track: list[Sample],
-        xy: np.ndarray,
-        marks: set[int],
-        tol: float,
-        vtype: str,
-        ugvs: frozenset[str],
-    ):
-        self.track, self.xy, self.tol, self.vtype = track, xy, tol, vtype
-        self.ts = np.array([s.t for s in track], dtype=float)
-        self.marks = sorted(marks)
-        self.keys = [_class_key(s, ugvs) for s in track]
-        # moving[j] - moving[i]: how many of samples i .. j-1 were hinted "move".
-        self.moving = np.cumsum([0] + [s.mode == "move" for s in track])
-
-    def breakpoints(self) -> list[tuple[int, Mode]]:
-        """(sample index, mode) of every breakpoint; the last is `end`."""
-        n = len(self.track)
-        out: list[tuple[int, Mode]] = []
-        a = 0
-        while a < n - 1:
-            z = a
-            while z + 1 < n and self.keys[z + 1] == self.keys[a]:
-                z += 1
-            out += self._run(a, z, min(z + 1, n - 1))  # segments end at the next run's first
-            a = z + 1
-        out.append((n - 1, "end"))
-        return out
-
-    def _run(self, a: int, z: int, e: int) -> list[tuple[int, Mode]]:
-        kind = self.keys[a][0]
-        if kind == "ride":
-            if z == a:
-                return [(a, "move")]
-            # One dock from the first to the last ride sample, then the step off the UGV.
-            ride: list[tuple[int, Mode]] = [(a, "dock")]
-            return ride + ([(z, "move")] if e > z else [])
-        still: Mode | None = {
-            "air": "hover" if self.vtype == "uav" else None,
-            "landed": "landed",
-            "dock": "dock",
-            "wait": "wait",
-        }[kind]
-        out: list[tuple[int, Mode]] = []
-        i = a
-        while i < e:
-            cap = self._cap(i, e)
-            j = None if still is None else self._longest(i, cap, still=True)
-            if j is not None and still is not None:
-                out.append((i, still))
-            else:
-                j = self._longest(i, cap, still=False)
-                out.append((i, "move"))
-            i = cast(int, j)
-        return out
-
-    def _cap(self, i: int, e: int) -> int:
-        """Segments end at task-site visits, which must be breakpoints."""
-        k = bisect.bisect_right(self.marks, i)
-        return min(e, self.marks[k]) if k < len(self.marks) else e
-
-    def _longest(self, i: int, cap: int, *, still: bool) -> int | None:
-        """The furthest j in (i, cap] found to make a valid segment i -> j (galloping search)."""
-        if not self._valid(i, i + 1, still):
-            return None  # never for a move: a two-sample segment is exact
-        good, step = i + 1, 1
-        bad: int | None = None
-        while good < cap:
-            probe = min(cap, good + step)
-            if not self._valid(i, probe, still):
-                bad = probe
-                break
-            good, step = probe, step * 2
-        while bad is not None and bad - good > 1:
-            mid = (good + bad) // 2
-            if self._valid(i, mid, still):
-                good = mid
-            else:
-                bad = mid
-        return good
-
-    def _valid(self, i: int, j: int, still: bool) -> bool:
-        p0, p1 = self.xy[i], self.xy[j]
-        moved = bool(self.moving[j] - self.moving[i]) or float(np.hypot(*(p1 - p0))) > STILL_TOL_M
-        if still and moved:
-            return False
-        t = self.ts[i : j + 1]
-        frac = ((t - t[0]) / (t[-1] - t[0]))[:, None]
-        dev = self.xy[i : j + 1] - (p0 + frac * (p1 - p0))
-        return bool(np.all(np.hypot(dev[:, 0], dev[:, 1]) <= self.tol))

@@ -150,9 +150,15 @@ def test_min_energy_is_measured(tiny: FleetConfig) -> None:
 
 
 @st.composite
-def tracks(draw: st.DrawFn, vtype: str) -> Track:
-    """A random telemetry track: runs of moving and stationary samples with noise and jumps."""
-    modes: list[ModeHint] = ["move", "hover", "landed"] if vtype == "uav" else ["move", "wait"]
+def tracks(draw: st.DrawFn, vtype: str, ground: bool = True) -> Track:
+    """A random telemetry track: runs of moving, hovering and standing samples.
+
+    Moving samples follow a heading at up to the speed limit, hovering ones drift
+    slowly, standing ones (`landed`, `wait`) carry up to 1 m of position noise.
+    """
+    air: list[ModeHint] = ["move", "hover"] if vtype == "uav" else ["move"]
+    standing: list[ModeHint] = ["landed"] if vtype == "uav" else ["wait"]
+    modes = air + (standing if ground else [])
     t, x, y = draw(st.floats(0.0, 5.0)), 1000.0, 1000.0
     out: Track = []
     for _ in range(draw(st.integers(1, 6))):
@@ -160,17 +166,21 @@ def tracks(draw: st.DrawFn, vtype: str) -> Track:
         heading = draw(st.floats(0.0, 2 * math.pi))
         speed = draw(st.floats(0.0, 15.0 if vtype == "uav" else 4.0))
         for _ in range(draw(st.integers(1, 40))):
-            out.append((t, x, y, mode))
-            dt = draw(st.floats(0.05, 3.0))
-            v = speed if mode == "move" else draw(st.floats(0.0, 0.6))
-            wobble = draw(st.floats(-1.0, 1.0))
-            x += v * dt * math.cos(heading + wobble)
-            y += v * dt * math.sin(heading + wobble)
+            dt = draw(st.floats(0.5, 3.0))  # telemetry at about 1 Hz
+            if mode in standing:
+                jx, jy = draw(st.floats(-1.0, 1.0)), draw(st.floats(-1.0, 1.0))
+                out.append((t, x + jx, y + jy, mode))
+            else:
+                out.append((t, x, y, mode))
+                v = speed if mode == "move" else draw(st.floats(0.0, 0.6))
+                wobble = draw(st.floats(-1.0, 1.0))
+                x += v * dt * math.cos(heading + wobble)
+                y += v * dt * math.sin(heading + wobble)
             t += dt
     return out
 
 
-def _check_conservative(track: Track, vid: str, fleet: FleetConfig) -> None:
+def _check_conservative(track: Track, vid: str, fleet: FleetConfig, *, observed: bool) -> None:
     rec = recorder(fleet)
     for t, x, y, mode in track:
         rec.add(vid, t, x, y, 1e5, mode, None)
@@ -178,15 +188,18 @@ def _check_conservative(track: Track, vid: str, fleet: FleetConfig) -> None:
     plan = rec.to_plan(task_sites=[])
     vp = plan.vehicle(vid)
     sim = simulate(plan, fleet, World.from_fleet(fleet))
-    ts = [s.t for s in samples]
+    ts = [round(s.t, 3) for s in samples]  # the plan file keeps milliseconds
     steps = [
         math.dist((a.x, a.y), (b.x, b.y)) / (b.t - a.t) for a, b in itertools.pairwise(samples)
     ]
+    vmax = fleet.vehicle(vid).max_speed_mps
     for seg in segments_of(vp):
         if seg.mode == "move":
-            lo, hi = ts.index(seg.t0) if seg.t0 in ts else 0, ts.index(seg.t1)
-            fastest = max(steps[lo:hi], default=0.0)
-            assert seg.speed <= 1.01 * fastest + 1e-9, "faster than observed"
+            assert seg.distance <= vmax * seg.duration + 0.01, "faster than the limit"
+            if observed:
+                lo, hi = ts.index(seg.t0) if seg.t0 in ts else 0, ts.index(seg.t1)
+                fastest = max(steps[lo:hi], default=0.0)
+                assert seg.speed <= 1.01 * fastest + 1e-9, "faster than observed"
         else:
             assert seg.distance <= 1.0, "a stationary segment moves"
     for s in samples:
@@ -194,17 +207,24 @@ def _check_conservative(track: Track, vid: str, fleet: FleetConfig) -> None:
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(tracks("uav", ground=False))
+def test_uav_flight_compression_is_conservative(track: Track) -> None:
+    """In the air: moves no faster than the fastest observed step they span; within 5 m."""
+    _check_conservative(track, "uav1", load_fleet(DATA / "tiny.yaml"), observed=True)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(tracks("uav"))
 def test_uav_compression_is_conservative(track: Track) -> None:
-    """Move speeds <= 1.01 x the fastest observed step they span; within 5 m of every sample."""
-    _check_conservative(track, "uav1", load_fleet(DATA / "tiny.yaml"))
+    """With landings: noise on the ground snapped; no move over the limit; within 5 m."""
+    _check_conservative(track, "uav1", load_fleet(DATA / "tiny.yaml"), observed=False)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(tracks("ugv"))
 def test_ugv_compression_is_conservative(track: Track) -> None:
-    """The same for a UGV, whose stationary samples are waits."""
-    _check_conservative(track, "ugv1", load_fleet(DATA / "tiny.yaml"))
+    """The same for a UGV, whose standing samples are waits."""
+    _check_conservative(track, "ugv1", load_fleet(DATA / "tiny.yaml"), observed=False)
 
 
 def test_verifier_sees_no_speed_or_stationary_violation_in_a_noisy_record(
