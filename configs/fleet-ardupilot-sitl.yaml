@@ -57,7 +57,7 @@ planner:
   compute_budget_s: 60
   step_s: 300
   reserve_fraction: 0.05    # real flights keep a reserve (the bridge adds its own margin)
-  solvers: [tdo, retime, greedy]
+  solvers: [greedy, sortie]
 
 mock:
   enabled: false            # the vehicles are SITL instances: the bridge starts nothing

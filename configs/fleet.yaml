@@ -49,7 +49,7 @@ planner:
   compute_budget_s: 60
   step_s: 300               # gamma_step of the shrinking-horizon execution
   reserve_fraction: 0.0     # the paper plans to an empty battery; set a reserve for real flights
-  solvers: [tdo, retime, greedy]   # the paper's own chain is tdo,ao
+  solvers: [greedy, sortie]   # the paper's own chain is tdo,ao
 
 mock:
   enabled: true

@@ -249,7 +249,7 @@ class _Search:
                 # reverse a stretch of one route (2-opt)
                 k = self.rng.randint(i + 2, min(len(routes[j]), i + 8))
                 routes[j][i:k] = reversed(routes[j][i:k])
-            else:
+            elif self.near[routes[j][i]]:
                 # a vehicle goes to a neighbouring site instead (a UGV stops short or goes on)
                 t = self.rng.choice(self.near[routes[j][i]])
                 for r in routes:

@@ -126,3 +126,11 @@ def test_shrinking_horizon_with_sortie_completes():
     report = verify(result.executed, problem.fleet, problem.world)
     assert report.ok, report.violations[:3]
     assert set(report.visit_times) >= {s.id for s in problem.sites}
+
+
+def test_one_site_left(corridor):
+    """Late in a mission a single site may be left: the search still runs and checks its plan."""
+    problem, _ = corridor
+    last = problem.with_state(problem.start, sites=problem.sites[-1:])
+    result = SortieSolver().solve(last, Budget.seconds(2))
+    assert verify(result.plan, last.fleet, last.world).ok
