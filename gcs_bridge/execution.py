@@ -9,7 +9,20 @@ The leg ends when the UAV is on the ground again (ArduCopter disarms itself
 after landing), or, for a leg that ends on a UGV, hovering over the rendezvous
 (NAV_LOITER_UNLIM): the bridge lands it with MAV_CMD_NAV_LAND only once the
 UGV is within `RENDEZVOUS_M` and standing still, because a GCS cannot guide a
-landing on a moving target. A UAV that arrives early hovers until the UGV does.
+landing on a moving target.
+
+A UAV that arrives before the UGV: where the fleet's rules allow off-pad
+landings, it lands at the rendezvous and waits there at 0 W (plan format
+`landed`) instead of hovering at Pe_a(0) = 241 W, and once the UGV is parked
+for it, hops onto it (NAV_TAKEOFF to `HOP_ALT_M`, NAV_LAND on the UGV). It
+does not come down while the UGV is driving up within reach of the touch-down:
+the mock, like a deck, seats a UAV that touches down within the dock radius
+(30 m) of a UGV on that UGV, and a landing on a moving UGV is what the bridge
+avoids; it hovers those few seconds instead and lands on the parked UGV. Under
+rules without off-pad landings it hovers, and lands where it is below
+`HOVER_FLOOR` of its battery. A leg the plan starts from the ground next to a
+rendezvous (a `landed` -> `dock` transfer) is such a hop too, and departs
+only once the UGV is parked for it.
 
 The UGV flies one mission; at each NAV_LOITER_UNLIM hold it waits until the
 UAVs of that rendezvous have landed on it or taken off from it and the
@@ -44,7 +57,7 @@ from gcs_bridge.mavlink import (
     Telemetry,
     Vehicle,
 )
-from gcs_bridge.missions import Hold, Leg
+from gcs_bridge.missions import MAV_CMD_NAV_LOITER_UNLIM, Hold, Leg, Rendezvous, hop_mission
 from gcs_bridge.missions import MissionItem as PlannedItem
 
 __all__ = ["ExecutionError", "UavExecutor", "UgvExecutor", "to_wire"]
@@ -59,6 +72,11 @@ STILL_MPS = 0.3
 AT_POINT_M = 15.0  # a vehicle this close to a hold / loiter point has arrived
 ENERGY_TOL = 0.003  # of capacity: a departure energy reached within this counts as reached
 HOVER_FLOOR = 0.08  # of capacity: a UAV waiting in the air for a UGV lands below this
+HOP_ALT_M = 10.0  # a hop from the ground onto a parked UGV climbs this high
+HOP_RANGE_M = 100.0  # a leg from the ground to a UGV rendezvous this close is a hop
+DESCENT_MPS = 1.5  # ArduCopter's WPNAV_SPEED_DN default (the mock descends at it too)
+ARRIVAL_MARGIN_S = 10.0
+STALL_S = 1800.0  # vehicle seconds past the planned rendezvous before a landed UAV gives up
 TAKEOFF_S = 120.0  # vehicle seconds allowed for leaving the ground after MISSION_START
 LANDING_S = 600.0  # vehicle seconds allowed for a commanded landing
 ATTEMPTS = 5
@@ -189,10 +207,20 @@ class UavExecutor(_Executor):
         need = min(leg.depart_energy_j, self.capacity) - ENERGY_TOL * self.capacity
         if self.hub.placement(self.id).host is not None and self.hub.energy_j(self.id) < need:
             return False
+        hop = self._hop_target(leg)
+        if hop is not None:
+            return self._parked_for_us(hop)
         ugv = leg.takes_off_from
         if ugv is not None and self.hub.types.get(ugv) == "ugv":
             return self.hub.ugv_parked_for(ugv, self.id)
         return True
+
+    def _hop_target(self, leg: Leg) -> Rendezvous | None:
+        """The rendezvous of a leg from the ground off-pad to a UGV close by (a hop), or None."""
+        r = leg.rendezvous
+        if r is None or self.hub.placement(self.id).host is not None:
+            return None
+        return r if self._dist(r.x, r.y) <= HOP_RANGE_M else None
 
     async def _depart(self, leg: Leg) -> bool:
         """Wait for the departure, then upload and start the leg; False if a new plan came."""
@@ -200,9 +228,17 @@ class UavExecutor(_Executor):
         await self.hub.until(lambda: self._new_plan() is not None or self._ready(leg))
         if self._new_plan() is not None:
             return False
+        hop = self._hop_target(leg)
+        items = leg.items if hop is None else self._hop_items(hop.ugv)
+        await self._launch(items)
+        self.hub.set_phase(self.id, "flying")
+        return True
+
+    async def _launch(self, items: Sequence[PlannedItem]) -> None:
+        """Upload a mission that starts with a take-off, arm and start it, wait until airborne."""
         self.hub.set_phase(self.id, "departing")
-        await self._upload(leg.items, self._leg_name())
-        self.uploaded = leg.items
+        await self._upload(items, self._leg_name())
+        self.uploaded = tuple(items)
         await self._retrying("GUIDED", lambda: self.vehicle.set_mode("GUIDED"))
         await self._retrying("arm", lambda: self.vehicle.arm())
         await self._set_current(0)
@@ -215,15 +251,20 @@ class UavExecutor(_Executor):
             leg=self._leg_name(),
             energy_j=round(self.hub.energy_j(self.id)),
         )
-        self.hub.set_phase(self.id, "flying")
-        return True
+
+    def _hop_items(self, ugv: str) -> tuple[PlannedItem, ...]:
+        here, pad = self.tel, self.hub.latest[ugv]
+        start = (here.lat or 0.0, here.lon or 0.0)
+        return hop_mission(start, (pad.lat or start[0], pad.lon or start[1]), HOP_ALT_M)
 
     # Flight ------------------------------------------------------------------------
 
     def _at_loiter(self, leg: Leg) -> bool:
         r = leg.rendezvous
-        if r is None or self.tel.mission_current != len(self.uploaded) - 1:
+        if r is None or not self.uploaded or self.tel.mission_current != len(self.uploaded) - 1:
             return False
+        if self.uploaded[-1].command != MAV_CMD_NAV_LOITER_UNLIM:
+            return False  # a hop lands by itself
         return self._dist(r.x, r.y) <= AT_POINT_M
 
     def _leg_event(self, leg: Leg) -> bool:
@@ -261,28 +302,56 @@ class UavExecutor(_Executor):
                 await self._retrying("mission start", lambda: self.vehicle.start_mission())
         return head
 
+    # Rendezvous ----------------------------------------------------------------------
+
+    def _ugv_here(self, r: Rendezvous) -> bool:
+        u = self.hub.latest[r.ugv]
+        if u.x is None or u.y is None:
+            return False
+        return self._dist(u.x, u.y) <= RENDEZVOUS_M and self._still(r.ugv)
+
+    def _ugv_arriving(self, r: Rendezvous) -> bool:
+        """The UGV drives within reach of a touch-down at the rendezvous before it would end.
+
+        Coming down then would have the UAV seated on a moving UGV (the dock radius rule).
+        """
+        u = self.hub.latest[r.ugv]
+        if u.x is None or u.y is None or self._still(r.ugv):
+            return False
+        descent_s = self.hub.fleet.vehicle(self.id).cruise_alt_m / DESCENT_MPS
+        vmax = self.hub.fleet.vehicle(r.ugv).max_speed_mps
+        reach = self.hub.fleet.rules.dock_radius_m + vmax * (descent_s + ARRIVAL_MARGIN_S)
+        return math.dist((u.x, u.y), (r.x, r.y)) <= reach
+
+    def _running_low(self) -> bool:
+        # Hovering for a UGV that does not come must not empty the battery: below this
+        # floor the UAV lands where it is, and the next replan starts from there.
+        return self.hub.energy_j(self.id) <= HOVER_FLOOR * self.capacity
+
+    def _parked_for_us(self, r: Rendezvous) -> bool:
+        u = self.hub.latest[r.ugv]
+        if u.x is None or u.y is None or self._dist(u.x, u.y) > HOP_RANGE_M:
+            return False
+        return self.hub.ugv_parked_for_landing(r.ugv, self.id)
+
     async def _land_on_ugv(self, leg: Leg) -> None:
         r = leg.rendezvous
         if r is None:
             return
         self.hub.set_phase(self.id, "waiting for " + r.ugv)
+        off_pad = self.hub.fleet.rules.off_pad_landing
 
-        def ugv_here() -> bool:
+        def may_land_off_pad() -> bool:
+            return off_pad and not self._ugv_arriving(r)
+
+        await self.hub.until(lambda: self._ugv_here(r) or self._running_low() or may_land_off_pad())
+        if self._ugv_here(r):
+            self.hub.set_phase(self.id, "landing")
             u = self.hub.latest[r.ugv]
-            return (
-                u.x is not None
-                and u.y is not None
-                and self._dist(u.x, u.y) <= RENDEZVOUS_M
-                and self._still(r.ugv)
-            )
-
-        def running_low() -> bool:
-            # Hovering for a UGV that does not come must not empty the battery: below this
-            # floor the UAV lands where it is, and the next replan starts from there.
-            return self.hub.energy_j(self.id) <= HOVER_FLOOR * self.capacity
-
-        await self.hub.until(lambda: ugv_here() or running_low())
-        if not ugv_here():
+            await self._land((u.lat or r.lat, u.lon or r.lon))
+        elif off_pad:
+            await self._wait_on_ground(r)
+        else:
             self.hub.event(
                 "landed_waiting",
                 vehicle=self.id,
@@ -290,17 +359,43 @@ class UavExecutor(_Executor):
                 energy_j=round(self.hub.energy_j(self.id)),
             )
             tel = self.hub.latest[self.id]
-            lat, lon = tel.lat or r.lat, tel.lon or r.lon
-            await self._retrying("land", lambda: self.vehicle.land_at(lat, lon))
-            await self.hub.until(lambda: not self.hub.airborne(self.id), LANDING_S)
+            await self._land((tel.lat or r.lat, tel.lon or r.lon))
             self.hub.replan_requested = True  # off the plan: plan from where it landed
             self.hub.poke()
-            return
-        self.hub.set_phase(self.id, "landing")
-        u = self.hub.latest[r.ugv]
-        lat, lon = u.lat or r.lat, u.lon or r.lon
-        await self._retrying("land", lambda: self.vehicle.land_at(lat, lon))
+
+    async def _land(self, at: tuple[float, float]) -> None:
+        await self._retrying("land", lambda: self.vehicle.land_at(*at))
         await self.hub.until(lambda: not self.hub.airborne(self.id), LANDING_S)
+
+    async def _wait_on_ground(self, r: Rendezvous) -> None:
+        """Land at the rendezvous, wait there at 0 W, hop onto the UGV once it is parked for us."""
+        self.hub.event(
+            "landed_waiting", vehicle=self.id, ugv=r.ugv, energy_j=round(self.hub.energy_j(self.id))
+        )
+        await self._land((r.lat, r.lon))
+        if self.hub.settle(self.id, prefer=r.ugv).host == r.ugv:
+            return  # the UGV was within the dock radius at touch-down: it took the UAV on board
+        self.hub.set_phase(self.id, f"waiting for {r.ugv} (landed)")
+        await self._disarmed()
+        deadline = self.t0 + r.t_s + STALL_S
+        await self.hub.until(lambda: self._parked_for_us(r) or self.hub.now() > deadline)
+        if not self._parked_for_us(r):
+            log.warning("%s: %s did not come to the rendezvous; replanning", self.id, r.ugv)
+            self.hub.replan_requested = True
+            self.hub.poke()
+            return
+        await self._launch(self._hop_items(r.ugv))
+        self.hub.set_phase(self.id, "landing")
+        await self.hub.until(lambda: not self.hub.airborne(self.id), LANDING_S)
+
+    async def _disarmed(self) -> None:
+        """ArduCopter disarms itself after landing; disarm it if it does not."""
+        if not self.tel.armed:
+            return
+        try:
+            await self.hub.until(lambda: not self.tel.armed, 30.0)
+        except TimeoutError:
+            await self._retrying("disarm", lambda: self.vehicle.disarm())
 
     async def _landed(self, leg: Leg) -> None:
         place = self.hub.settle(self.id, prefer=leg.lands_on)
@@ -310,11 +405,7 @@ class UavExecutor(_Executor):
             host=place.host,
             energy_j=round(self.hub.energy_j(self.id)),
         )
-        if self.tel.armed:
-            try:
-                await self.hub.until(lambda: not self.tel.armed, 30.0)
-            except TimeoutError:
-                await self._retrying("disarm", lambda: self.vehicle.disarm())
+        await self._disarmed()
         if place.host is not None:
             await self._watch_charge(place.host)
 

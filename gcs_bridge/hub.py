@@ -249,6 +249,15 @@ class Hub:
             return still
         return isinstance(parked, Hold) and uav in parked.departing and still
 
+    def ugv_parked_for_landing(self, ugv: str, uav: str) -> bool:
+        """The UGV stands still at a hold where `uav` is to land on it (or at its mission's end)."""
+        parked = self.parked.get(ugv)
+        tel = self.latest.get(ugv)
+        still = tel is not None and (tel.ground_speed_mps or 0.0) < 0.3
+        if parked == "end":
+            return still
+        return isinstance(parked, Hold) and uav in parked.landing and still
+
     # Events ------------------------------------------------------------------------
 
     def event(self, kind: str, **fields: Any) -> None:

@@ -70,6 +70,7 @@ __all__ = [
     "MissionItem",
     "Rendezvous",
     "VehicleMissions",
+    "hop_mission",
     "mission_digest",
     "missions_changed",
     "plan_to_missions",
@@ -503,6 +504,20 @@ def _land(ctx: _Context, items: list[MissionItem], end: _Place, alt: float) -> N
         items.append(_item(ctx, MAV_CMD_NAV_LOITER_UNLIM, end.xy, alt))
     else:
         items.append(_item(ctx, MAV_CMD_NAV_LAND, end.xy, 0.0))
+
+
+def hop_mission(
+    start: tuple[float, float], pad: tuple[float, float], alt_m: float
+) -> tuple[MissionItem, ...]:
+    """A short hop from the ground onto a parked UGV: NAV_TAKEOFF where the UAV stands (`start`,
+    lat/lon) to `alt_m`, then NAV_LAND on the UGV (`pad`, lat/lon), which flies over it first."""
+    lat0, lon0 = (round(v, 7) for v in start)
+    lat1, lon1 = (round(v, 7) for v in pad)
+    frame = MAV_FRAME_GLOBAL_RELATIVE_ALT
+    return (
+        MissionItem(MAV_CMD_NAV_TAKEOFF, frame, 0.0, 0.0, 0.0, 0.0, lat0, lon0, _r3(alt_m)),
+        MissionItem(MAV_CMD_NAV_LAND, frame, 0.0, 0.0, 0.0, 0.0, lat1, lon1, 0.0),
+    )
 
 
 def _near(item: MissionItem, place: _Place, ctx: _Context, radius: float) -> bool:

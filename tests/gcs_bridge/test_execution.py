@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 from collections.abc import AsyncIterator
 
 import pytest
 
+from gcs_bridge.executed import Sample
 from gcs_bridge.execution import UavExecutor, UgvExecutor, to_wire
 from gcs_bridge.hub import ActivePlan, Hub
 from gcs_bridge.mavlink import Vehicle, open_vehicle
@@ -29,16 +31,9 @@ P = (1360.0, 12250.0)  # a point on road B, 1.2 km from the depot
 
 def rendezvous_plan(fleet: FleetConfig) -> Plan:
     """uav1 leaves B at t=100, waits over P for the UGV, docks on it at 300; released at 600."""
-    ugv = VehiclePlan(
-        "ugv1",
-        "ugv",
-        25_010_000.0,
+    return two_vehicle_plan(
+        fleet,
         (Breakpoint(0, *B, "move"), Breakpoint(300, *P, "wait"), Breakpoint(600, *P, "end")),
-    )
-    uav1 = VehiclePlan(
-        "uav1",
-        "uav",
-        287_700.0,
         (
             Breakpoint(0, *B, "dock", host="B"),
             Breakpoint(100, *B, "move"),
@@ -47,33 +42,65 @@ def rendezvous_plan(fleet: FleetConfig) -> Plan:
             Breakpoint(600, *P, "end", host="ugv1"),
         ),
     )
+
+
+def transfer_plan(fleet: FleetConfig) -> Plan:
+    """uav1 lands at P at 180 and waits there; the UGV parks at P at 300 and takes it on board."""
+    return two_vehicle_plan(
+        fleet,
+        (
+            Breakpoint(0, *B, "wait"),
+            Breakpoint(30, *B, "move"),
+            Breakpoint(300, *P, "wait"),
+            Breakpoint(600, *P, "end"),
+        ),
+        (
+            Breakpoint(0, *B, "dock", host="B"),
+            Breakpoint(100, *B, "move"),
+            Breakpoint(180, *P, "landed"),
+            Breakpoint(300, *P, "dock", host="ugv1"),
+            Breakpoint(600, *P, "end", host="ugv1"),
+        ),
+    )
+
+
+def late_ugv_plan(fleet: FleetConfig) -> Plan:
+    """uav1 meets the UGV at P at 180, but the UGV would need 6.7 m/s: it is 1.5 min late."""
+    return two_vehicle_plan(
+        fleet,
+        (Breakpoint(0, *B, "move"), Breakpoint(180, *P, "wait"), Breakpoint(600, *P, "end")),
+        (
+            Breakpoint(0, *B, "dock", host="B"),
+            Breakpoint(100, *B, "move"),
+            Breakpoint(180, *P, "dock", host="ugv1"),
+            Breakpoint(600, *P, "end", host="ugv1"),
+        ),
+        feasible=False,
+    )
+
+
+def two_vehicle_plan(
+    fleet: FleetConfig,
+    ugv_timeline: tuple[Breakpoint, ...],
+    uav1_timeline: tuple[Breakpoint, ...],
+    *,
+    feasible: bool = True,
+) -> Plan:
+    """A plan for ugv1 and uav1 (uav2 stays on depot B), with its coverage time."""
+    ugv = VehiclePlan("ugv1", "ugv", 25_010_000.0, ugv_timeline)
+    uav1 = VehiclePlan("uav1", "uav", 287_700.0, uav1_timeline)
     uav2 = VehiclePlan(
         "uav2",
         "uav",
         287_700.0,
         (Breakpoint(0, *B, "dock", host="B"), Breakpoint(600, *B, "end", host="B")),
     )
-    plan = Plan(
-        "arl-corridor",
-        fleet.origin.lat,
-        fleet.origin.lon,
-        (TaskSitePoint("P", *P),),
-        (uav1, uav2, ugv),
-        600.0,
-        None,
-    )
+    sites = (TaskSitePoint("P", *P),)
+    vehicles = (uav1, uav2, ugv)
+    plan = Plan("arl-corridor", fleet.origin.lat, fleet.origin.lon, sites, vehicles, 600.0, None)
     world = World.from_fleet(fleet)
-    cov = simulate(plan, fleet, world).coverage_time_s
-    plan = Plan(
-        plan.scenario,
-        plan.origin_lat,
-        plan.origin_lon,
-        plan.task_sites,
-        plan.vehicles,
-        plan.mission_time_s,
-        cov,
-    )
-    assert verify(plan, fleet, world).ok
+    plan = dataclasses.replace(plan, coverage_time_s=simulate(plan, fleet, world).coverage_time_s)
+    assert verify(plan, fleet, world).ok == feasible
     return plan
 
 
@@ -171,6 +198,106 @@ async def test_uav_lands_on_the_parked_ugv_which_waits_for_it(mavlink_fleet: Fle
         assert near and all(math.dist(p, P) < 15.0 for p in near)
         assert released[0] >= 600.0  # the hold's planned release
         assert hub.sites.visited["B06"][1] == "uav1"  # P is road B's sample B06
+
+
+async def fly_plan(fleet: FleetConfig, plan: Plan) -> tuple[Hub, MockFleet, list[str], float]:
+    """Run the three executors on `plan` until the UGV is parked at its end.
+
+    Returns the hub, the mock, the vehicles that got uploads, and the UGV's release time.
+    """
+    async with live_hub(fleet) as (hub, vehicles, mock):
+        missions = plan_to_missions(plan, fleet, hub.frame, world=hub.world)
+        uploads: list[str] = []
+        executors = [
+            UavExecutor(hub, vehicles["uav1"], lambda vid, items: uploads.append(vid)),
+            UavExecutor(hub, vehicles["uav2"], lambda vid, items: uploads.append(vid)),
+            UgvExecutor(hub, vehicles["ugv1"], lambda vid, items: uploads.append(vid)),
+        ]
+        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
+        tasks = [asyncio.create_task(e.run()) for e in executors]
+        try:
+            await hub.until(lambda: hub.phase("ugv1") == "parked (end)" or _failed(tasks), 1500.0)
+            released = hub.now()
+        finally:
+            for task in tasks:
+                task.cancel()
+            results = await asyncio.gather(*tasks, return_exceptions=True)
+        errors = [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
+        assert not errors, errors
+        return hub, mock, sorted(uploads), released
+
+
+def record_report(hub: Hub, fleet: FleetConfig) -> list[str]:
+    """The executed record's violations, its coverage time taken from its own implementation."""
+    record = hub.recorder.to_plan(task_sites=[])
+    cov = simulate(record, fleet, hub.world).coverage_time_s
+    record = dataclasses.replace(record, coverage_time_s=cov)
+    return [str(v) for v in verify(record, fleet, hub.world).violations]
+
+
+def landed_waits(hub: Hub) -> list[tuple[float, float, float]]:
+    """(start, end, energy used) of uav1's landed stretches at P, from its record samples."""
+    out: list[tuple[float, float, float]] = []
+    run: list[Sample] = []
+    for s in [*hub.recorder.samples("uav1"), None]:
+        if s is not None and s.mode == "landed" and math.dist((s.x, s.y), P) < 15.0:
+            run.append(s)
+            continue
+        if run:
+            out.append((run[0].t, run[-1].t, run[0].energy_j - run[-1].energy_j))
+            run = []
+    return out
+
+
+@pytest.mark.timeout(240)
+async def test_planned_transfer_waits_landed_and_hops_once_the_ugv_is_parked(
+    mavlink_fleet: FleetConfig,
+):
+    """A `landed` -> `dock` transfer: the hop departs only when the UGV is parked at P."""
+    fleet = mavlink_fleet
+    hub, mock, uploads, released = await fly_plan(fleet, transfer_plan(fleet))
+    assert mock.world.vehicles["uav1"].docked_on == "ugv1"
+    assert uploads == ["uav1", "uav1", "ugv1"]  # the leg to P, then the hop
+    (start, end, used), *_ = landed_waits(hub)
+    assert end - start > 60.0 and used <= 100.0  # 0 W on the ground (hJ resolution)
+    samples = hub.recorder.samples("uav1")
+    docked = min(s.t for s in samples if s.mode == "dock" and s.host == "ugv1")
+    ugv_still = [s for s in hub.recorder.samples("ugv1") if s.mode == "wait" and s.t < docked]
+    assert ugv_still and math.dist((ugv_still[-1].x, ugv_still[-1].y), P) < 15.0
+    assert released >= 600.0
+    assert record_report(hub, fleet) == []
+
+
+@pytest.mark.timeout(240)
+async def test_uav_early_for_a_late_ugv_lands_and_waits_instead_of_hovering(
+    mavlink_fleet: FleetConfig,
+):
+    """Off-pad landings allowed: the UGV is late, uav1 lands at P, waits at 0 W, then hops."""
+    fleet = mavlink_fleet
+    assert fleet.rules.off_pad_landing
+    hub, mock, uploads, _ = await fly_plan(fleet, late_ugv_plan(fleet))
+    assert mock.world.vehicles["uav1"].docked_on == "ugv1"
+    assert uploads == ["uav1", "uav1", "ugv1"]  # the leg, then the hop
+    (start, end, used), *_ = landed_waits(hub)
+    assert end - start > 30.0 and used <= 100.0
+    assert record_report(hub, fleet) == []
+
+
+@pytest.mark.timeout(240)
+async def test_uav_early_for_a_late_ugv_hovers_where_off_pad_landing_is_forbidden(
+    mavlink_fleet: FleetConfig,
+):
+    """The same plan under rules without off-pad landings: uav1 hovers until the UGV is there."""
+    fleet = mavlink_fleet.model_copy(
+        update={"rules": mavlink_fleet.rules.model_copy(update={"off_pad_landing": False})}
+    )
+    hub, mock, uploads, _ = await fly_plan(fleet, late_ugv_plan(fleet))
+    assert mock.world.vehicles["uav1"].docked_on == "ugv1"
+    assert uploads == ["uav1", "ugv1"]
+    samples = hub.recorder.samples("uav1")
+    assert not [s for s in samples if s.mode == "landed"]
+    hovering = [s for s in samples if s.mode == "hover" and math.dist((s.x, s.y), P) < 15.0]
+    assert hovering and hovering[-1].t - hovering[0].t > 30.0
 
 
 def _failed(tasks: list[asyncio.Task[None]]) -> bool:
