@@ -33,6 +33,7 @@ __all__ = [
 
 AIRBORNE_ALT_M = 1.0  # relative altitude above which a UAV without EXTENDED_SYS_STATE flies
 MOVING_MPS = 0.3  # ground speed under which a vehicle counts as standing still
+PREFER_M = 1.0  # the pad a UAV was landed on wins over one at most this much nearer
 
 
 @dataclass
@@ -92,32 +93,38 @@ def place_of(
 ) -> Placement:
     """A UAV's placement from its telemetry and the UGVs' positions, by proximity.
 
-    On the ground its host is `prefer` (the pad the bridge landed it on) if that is
-    within the dock radius, else a depot that charges UAVs, else a UGV within the
-    radius: a UAV standing on a depot where a UGV also stands is on the depot's pad,
-    as the mock's world seats it. Only meaningful at a touchdown or at the start: a
-    UAV on the ground does not change host when a UGV drives past (`Hub` keeps the
-    host decided at touchdown).
+    On the ground its host is what the mock's world (and a deck) seats it on: the
+    nearest depot that charges UAVs or UGV within the dock radius, a depot on a tie,
+    and no UGV that drives faster than the rules' docking speed limit. `prefer` (the
+    pad the bridge landed it on) wins when it is within `PREFER_M` of the nearest, so
+    position noise does not move a UAV off the pad it was put on. Only meaningful at a
+    touchdown or at the start: a UAV on the ground does not change host when a UGV
+    drives past (`Hub` keeps the host decided at touchdown).
     """
     if is_airborne(tel) or tel.x is None or tel.y is None:
         return Placement(True, None, None)
-    radius = fleet.rules.dock_radius_m
+    rules = fleet.rules
     here = (tel.x, tel.y)
-    near: list[tuple[int, float, str, str]] = []
+    near: list[tuple[float, int, str, str]] = []  # (distance, depot first on a tie, id, kind)
     for d in fleet.depots:
         dist = math.dist(here, (d.x, d.y))
-        if d.charges_uavs and dist <= radius:
-            near.append((0 if d.id == prefer else 1, dist, d.id, "depot"))
+        if d.charges_uavs and dist <= rules.dock_radius_m:
+            near.append((round(dist, 2), 0, d.id, "depot"))
     for ugv in fleet.ugvs:
         u = latest.get(ugv.id)
         if u is None or u.x is None or u.y is None:
             continue
+        limit = rules.ugv_max_speed_docking_mps
+        if limit is not None and (u.ground_speed_mps or 0.0) > limit:
+            continue
         dist = math.dist(here, (u.x, u.y))
-        if dist <= radius:
-            near.append((0 if ugv.id == prefer else 2, dist, ugv.id, "ugv"))
+        if dist <= rules.dock_radius_m:
+            near.append((round(dist, 2), 1, ugv.id, "ugv"))
     if not near:
         return Placement(False, None, None)
-    _, _, host, kind = min(near)
+    best = min(near)
+    preferred = [c for c in near if c[2] == prefer and c[0] <= best[0] + PREFER_M]
+    _, _, host, kind = preferred[0] if preferred else best
     return Placement(False, host, kind)
 
 

@@ -161,3 +161,47 @@ def test_cli_rejects_a_bad_mock_loss():
     )
     assert r.returncode == 2
     assert "--mock-loss" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+SEATING = [
+    # (UGV position, UGV velocity, where uav1 touches down)
+    ((5000.0, 10000.0), 0.0, (5029.0, 10000.0)),  # within the dock radius: on the UGV
+    ((5000.0, 10000.0), 0.0, (5031.0, 10000.0)),  # beyond it: off-pad
+    ((5000.0, 10000.0), 4.0, (5020.0, 10000.0)),  # a UGV driving by takes it on board too
+    ((1030.0, 13400.0), 0.0, (1022.0, 13400.0)),  # depot B 12 m away, the UGV 8 m: the UGV
+    ((1030.0, 13400.0), 0.0, (1012.0, 13400.0)),  # depot B 2 m away, the UGV 18 m: the depot
+    ((1010.0, 13400.0), 0.0, (1010.0, 13400.0)),  # UGV parked on the depot: the depot's pad
+]
+
+
+@pytest.mark.parametrize("rules", ["paper", "strict"])
+@pytest.mark.parametrize(("ugv_xy", "ugv_v", "spot"), SEATING)
+def test_placement_agrees_with_where_the_mock_seats_a_landing_uav(
+    mavlink_fleet: FleetConfig, rules: str, ugv_xy, ugv_v: float, spot
+):
+    """place_of decides the host the mock's world gives a UAV at touch-down (nearest, depot on a
+    tie, no UGV faster than the docking speed limit)."""
+    from sitl_mock import World
+
+    fleet = mavlink_fleet
+    if rules == "strict":
+        strict = fleet.rules.model_copy(update={"ugv_max_speed_docking_mps": 1.0})
+        fleet = fleet.model_copy(update={"rules": strict})
+    world = World(fleet)
+    uav, ugv = world.vehicles["uav1"], world.vehicles["ugv1"]
+    world.takeoff("uav1", 5.0)
+    world.step(5.0)
+    uav.x, uav.y = spot
+    ugv.x, ugv.y = ugv_xy
+    if ugv_v:
+        world.goto("ugv1", ugv_xy[0] + 1000.0, ugv_xy[1], 0.0, ugv_v)
+    world.land("uav1")
+    while not uav.on_ground:
+        ugv.x, ugv.y = ugv_xy  # hold the UGV where the case puts it, at its speed
+        world.step(0.05)
+    seated = uav.docked_on or (uav.site.split(":", 1)[1] if uav.site else None)
+    latest = {
+        "uav1": tel("uav1", *spot),
+        "ugv1": replace(tel("ugv1", *ugv_xy), ground_speed_mps=ugv_v),
+    }
+    assert place_of(fleet, latest["uav1"], latest).host == seated
