@@ -32,6 +32,10 @@ spends more energy than the vehicle did under the same power curves:
   driving up: the UAV then jumps onto it. The record flies that last stretch
   as a `move` to the UGV, timed by taking the time from the hover of the
   descent before it (see speed repair).
+* Across a gap in telemetry (a link cut while a UAV lands), the record flies
+  from the last air sample straight to where the first ground sample stands,
+  at the hover-equivalent speed below, and touches down at once: the least
+  the UAV can have spent on the way (about 15.7 J/m), then charging or 0 W.
 * A UAV standing off-pad that is taken on board without flying (a pick-up)
   docks where it stands, if that is within the dock radius of the UGV.
 * Speed repair: a `move` faster than the limit (a jump: the touch-down above,
@@ -133,12 +137,15 @@ def build_timeline(
     `marks` maps sample indices to the task site they visit first; those samples
     are breakpoints and keep their measured position. Breakpoints carry no lat/lon.
     """
+    synthetic: set[int] = set()
+    if vtype == "uav":
+        track, marks, synthetic = _insert_touchdowns(track, marks, ugvs, ride_at, limits)
     xy = np.array([_position(s, ugvs, ride_at) for s in track], dtype=float)
     still = np.array([s.mode != "move" for s in track], dtype=bool)
     _snap(track, xy, set(marks), ugvs, tol_m)
     runs = _runs(track, ugvs)
     if vtype == "uav":
-        _place_transitions(runs, track, xy, still, ride_at, dock_radius_m, vehicle_id)
+        _place_transitions(runs, track, xy, still, ride_at, dock_radius_m, synthetic, vehicle_id)
     comp = _Compressor(track, xy, still, set(marks), tol_m, vtype)
     picks: list[tuple[int, Mode, str | None]] = []
     for k, run in enumerate(runs):
@@ -161,6 +168,56 @@ def _position(s: Sample, ugvs: frozenset[str], ride_at: RideAt) -> XY:
         if p is not None:
             return p
     return (s.x, s.y)
+
+
+def _insert_touchdowns(
+    track: Sequence[Sample],
+    marks: dict[int, str],
+    ugvs: frozenset[str],
+    ride_at: RideAt,
+    limits: Limits,
+) -> tuple[list[Sample], dict[int, str], set[int]]:
+    """Across a gap in telemetry, a UAV lands as early as its positions allow.
+
+    When the last air sample is away from where the first ground sample stands (a
+    link cut while it landed), the record flies straight there at the hover-equivalent
+    speed and touches down at once: the least the UAV can have spent (Eq. airpower:
+    15.7 J/m at best), then charging or 0 W, so the beliefs stay conservative. The
+    inserted sample believes the lower of its neighbours' energies. Returns the new
+    track, the marks re-indexed, and the indices of the inserted samples.
+    """
+    v = limits.hover_speed_mps or limits.target_mps
+    out: list[Sample] = []
+    index: dict[int, int] = {}
+    synthetic: set[int] = set()
+    for i, s in enumerate(track):
+        prev = track[i - 1] if i else None
+        if prev is not None and prev.mode in ("move", "hover") and s.mode in ("landed", "dock"):
+            touch = _touchdown(prev, s, ugvs, ride_at, v)
+            if touch is not None:
+                synthetic.add(len(out))
+                out.append(touch)
+        index[i] = len(out)
+        out.append(s)
+    return out, {index[i]: site for i, site in marks.items()}, synthetic
+
+
+def _touchdown(
+    air: Sample, ground: Sample, ugvs: frozenset[str], ride_at: RideAt, v: float
+) -> Sample | None:
+    """The earliest touch-down between two samples, if it falls strictly between them."""
+    t = air.t
+    spot: XY = (ground.x, ground.y)
+    for _ in range(3):  # a UGV host moves while the UAV flies to it: settle its position
+        if ground.mode == "dock" and ground.host in ugvs:
+            spot = ride_at(str(ground.host), t) or spot
+        d = math.dist((air.x, air.y), spot)
+        if d <= STILL_TOL_M:
+            return None  # a vertical descent: the landing goes at the last air sample
+        t = math.ceil((air.t + d / v) * 1000.0) / 1000.0
+    if t > ground.t - MERGE_S:
+        return None
+    return Sample(t, spot[0], spot[1], min(air.energy_j, ground.energy_j), ground.mode, ground.host)
 
 
 def _ground_key(s: Sample, ugvs: frozenset[str]) -> tuple[str, str | None] | None:
@@ -221,10 +278,13 @@ def _place_transitions(
     still: np.ndarray,
     ride_at: RideAt,
     radius: float,
+    synthetic: set[int],
     vid: str,
 ) -> None:
     """Landings at the last air sample, touch-downs on a UGV at its position, pick-ups in place."""
     for cur, nxt in itertools.pairwise(runs):
+        if nxt.a in synthetic:
+            continue  # a touch-down already placed after a gap
         if cur.kind == "air" and nxt.kind in _GROUND and cur.z > cur.a:
             z = cur.z
             if nxt.kind == "ride":

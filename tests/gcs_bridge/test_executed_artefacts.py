@@ -49,6 +49,7 @@ class Flight:
         fleet: FleetConfig,
         phases: dict[str, float] | None = None,
         noise: Noise | None = None,
+        silent: tuple[str, float, float] | None = None,
     ) -> None:
         self.fleet = fleet
         self.world = World(fleet)
@@ -58,6 +59,7 @@ class Flight:
         phases = phases or {}
         self.next = {vid: phases.get(vid, 0.1 + 0.23 * k % 1.0) for k, vid in enumerate(ids)}
         self.noise = noise
+        self.silent = silent  # (vehicle, from, to): its link is cut, no samples
 
     def run(self, seconds: float) -> None:
         self.until(lambda: False, seconds)
@@ -73,6 +75,9 @@ class Flight:
                     self.next[vid] = due + 1.0
 
     def _sample(self, vid: str) -> None:
+        cut = self.silent
+        if cut is not None and cut[0] == vid and cut[1] <= self.t < cut[2]:
+            return
         v = self.world.vehicles[vid]
         moving = v.ground_speed_mps > 0.3
         host: str | None = None
@@ -99,7 +104,8 @@ class Flight:
 
 
 def check(flight: Flight) -> tuple[Plan, Simulation]:
-    """Every verifier check passes, and UAV beliefs are at most the hJ rounding over the record."""
+    """Every verifier check passes, and no UAV belief is over the record by more than the hJ
+    resolution (the record starts from a measured energy too)."""
     plan = flight.plan()
     world = PlanWorld.from_fleet(flight.fleet)
     report = verify(plan, flight.fleet, world)
@@ -108,7 +114,7 @@ def check(flight: Flight) -> tuple[Plan, Simulation]:
     for v in flight.fleet.uavs:
         for bp in plan.vehicle(v.id).timeline:
             assert bp.energy_j is not None
-            assert bp.energy_j <= max(sim.energy_limits(v.id, bp.t)) + HJ / 2 + 1e-6, (v.id, bp)
+            assert bp.energy_j <= max(sim.energy_limits(v.id, bp.t)) + HJ + 1e-6, (v.id, bp)
     return plan, sim
 
 
@@ -275,3 +281,26 @@ def test_a_jump_that_cannot_be_re_timed_is_logged_and_reported(
     assert any("cannot be re-timed" in r.getMessage() for r in caplog.records)
     report = verify(plan, tiny, PlanWorld.from_fleet(tiny))
     assert ViolationKind.SPEED in report.kinds()
+
+
+@pytest.mark.parametrize("host", ["D", "ugv1"])
+def test_landing_during_a_link_cut_flies_the_least_it_can_have(
+    tiny: FleetConfig, host: str
+) -> None:
+    """uav1 silent for 90 s while it flies in and lands: the record lands as early as its
+    positions allow, and no belief exceeds the re-simulation."""
+    f = Flight(tiny)
+    spot = (100.0, 100.0) if host == "D" else (700.0, 100.0)
+    if host == "ugv1":
+        ugv_drive(f, *spot)
+        f.until(lambda: f.world.vehicles["ugv1"].at_target())
+    f.world.vehicles["uav1"].energy_j = 0.2 * 287_700.0
+    fly(f, "uav1", spot[0] + 600.0, spot[1] + 300.0)
+    f.silent = ("uav1", f.t + 5.0, f.t + 95.0)  # it arrives at about 56 s, lands at 76 s
+    fly(f, "uav1", *spot)
+    land(f, "uav1", *spot)
+    f.run(120.0)
+    plan, _ = check(f)
+    segs = segments_of(plan.vehicle("uav1"))
+    dock = next(s for s in segs if s.mode == "dock" and s.host == host)
+    assert f.silent[1] < dock.t0 < f.silent[2]  # inside the gap, not at its end
