@@ -22,7 +22,7 @@ from pymavlink import mavutil
 
 from gcs_bridge.runner import BridgeOptions, run_bridge
 from planner.plan import Plan
-from planner.verify import ViolationKind, verify
+from planner.verify import verify
 from planner.world import World
 from sitl_mock import MockFleet
 from sitl_mock.faults import FaultConfig
@@ -70,18 +70,14 @@ def check_records(record: Path, fleet: FleetConfig) -> dict[str, object]:
     for v in fleet.uavs:
         assert tracks[v.id]["landed"] == MAV_LANDED_STATE_ON_GROUND, v.id
         assert tracks[v.id]["armed"] is False, v.id
-    # The executed record (built from 1 Hz telemetry) is checked by the verifier: energies,
-    # sites, docking positions, pads, landing rules and the end state must all pass. Two kinds
-    # are not yet exact and are only reported: speeds (sampling noise, and the position jump
-    # when a UAV that landed within 30 m of a UGV is taken on board) and the record's own
-    # energy readings (checked against the tlogs above instead).
+    # The executed record (built from 1 Hz telemetry) passes every check of the verifier:
+    # energies and the record's own energy readings (beliefs), speeds, the road, docking
+    # positions, pads, landing rules, sites and the end state.
     executed = Plan.load(record / "executed.json")
     exact = verify(executed, fleet, world)
-    allowed = {ViolationKind.SPEED, ViolationKind.BELIEF}
-    assert {v.kind for v in exact.violations} <= allowed, exact.violations
-    for v in exact.violations:
-        print(f"record artefact: {v.kind.value} {v.vehicle} t={v.t}: {v.message}")
+    assert exact.ok, [str(v) for v in exact.violations]
     summary = json.loads((record / "summary.json").read_text())
+    assert summary["executed_verified"] is True
     assert summary["sites_visited"] == summary["sites_total"] == len(world.task_sites)
     assert (record / "executed.png").read_bytes()[:4] == b"\x89PNG"
     assert sorted(p.name for p in (record / "missions").iterdir())
