@@ -43,6 +43,7 @@ _CANDIDATES = 3  # decoded insertion positions per site (the cheapest by geometr
 _ELITE = 6  # distinct best candidates kept for the final check
 _MIN_SEARCH_S = 0.3
 _STALL_MOVES = 40  # moves without a new best before a restart
+_KICK_SHARE = 0.7  # of the restarts: from a perturbed elite (else from the best itself)
 
 
 @dataclass
@@ -278,6 +279,22 @@ class _Search:
         self.rng.shuffle(removed)
         return Routes(tuple(tuple(_squeeze(_trim(x))) for x in routes)), removed
 
+    def kick(self, cand: Routes) -> Decoded:
+        """A large random perturbation: a quarter of the sites removed and put back."""
+        routes = [list(r) for r in cand.routes]
+        sites = [s for r in routes for s in r if s != BREAK]
+        if not sites:
+            return self.eval(cand)
+        out = set(self.rng.sample(sites, max(1, len(sites) // 4)))
+        kept = Routes(tuple(tuple(_squeeze(_trim([s for s in r if s not in out]))) for r in routes))
+        removed = list(out)
+        self.rng.shuffle(removed)
+        for s in removed:
+            kept = self.insert(kept, s)
+        for s in sorted(self.eval(kept).uncovered):
+            kept = self.insert(kept, s)
+        return self.eval(kept)
+
     def run(self, starts: list[Decoded], deadline: float, stopped) -> None:  # type: ignore[no-untyped-def]
         """Simulated-annealing LNS in independent lanes, one per start, taken in turn.
 
@@ -311,7 +328,9 @@ class _Search:
                 lane.since += 1
             if lane.since >= _STALL_MOVES:
                 elite = self.elite()
-                if elite and self.rng.random() < 0.5:
+                if elite and self.rng.random() < _KICK_SHARE:
+                    lane.current = self.kick(self.rng.choice(elite[:3]).routes)
+                elif elite:
                     lane.current = elite[0]
                 else:
                     lane.current = self.construct("random")

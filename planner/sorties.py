@@ -52,6 +52,7 @@ SPEED_MARGIN_MPS = 0.02  # plan times are rounded to 1 ms
 ENERGY_MARGIN = 0.002  # of a UAV's capacity, kept back from every sortie
 UGV_SPEED_MARGIN_MPS = 0.01
 _T_TOL = 1e-6
+TIE_WEIGHT = 0.01
 _GROUND_PAD_S = 0.01  # a ground stay is never shorter than its landing and take-off
 
 
@@ -129,8 +130,17 @@ class Decoded:
 
     @property
     def cost(self) -> float:
+        """The mission time, penalties for what is missing, and a small tie-breaker.
+
+        The objective is a makespan, so most moves leave it unchanged; the sum of
+        every vehicle's own finish time, weighted far below a second, tells the
+        search which of two equally long missions leaves the others more slack.
+        """
         penalty = 0.0 if self.feasible else 1e6
-        return self.mission_s + 1e5 * len(self.uncovered) + penalty
+        finish = sum(u.end_t for u in self.uavs.values()) + sum(
+            g.last_site_t for g in self.ugvs.values()
+        )
+        return self.mission_s + 1e5 * len(self.uncovered) + penalty + TIE_WEIGHT * finish
 
 
 Launch = tuple[float, list[tuple[float, XY, Mode, str | None]], "_State", str | None]
