@@ -22,7 +22,10 @@ avoids; it hovers those few seconds instead and lands on the parked UGV. Under
 rules without off-pad landings it hovers, and lands where it is below
 `HOVER_FLOOR` of its battery. A leg the plan starts from the ground next to a
 rendezvous (a `landed` -> `dock` transfer) is such a hop too, and departs
-only once the UGV is parked for it.
+only once the UGV is parked for it. Waiting on the ground costs nothing, so
+it does not hold up replanning (`live.busy`): a new plan ends the wait, and so
+does a UGV mission that no longer holds for the UAV (or `STALL_S`), which asks
+for a replan.
 
 The UGV flies one mission; at each NAV_LOITER_UNLIM hold it waits until the
 UAVs of that rendezvous have landed on it or taken off from it and the
@@ -334,6 +337,19 @@ class UavExecutor(_Executor):
             return False
         return self.hub.ugv_parked_for_landing(r.ugv, self.id)
 
+    def _coming(self, r: Rendezvous) -> bool:
+        """The UGV's mission still holds for us (or ends) at the rendezvous."""
+        active = self.hub.active
+        vm = None if active is None else active.missions.get(r.ugv)
+        if vm is None or not vm.legs or not vm.legs[0].items:
+            return False
+        released = self.hub.released_holds.get(r.ugv, set())
+        if any(self.id in h.landing and h.seq not in released for h in vm.holds):
+            return True
+        last = vm.legs[0].items[-1]
+        x, y, _ = self.hub.frame.to_local(last.lat, last.lon)
+        return math.dist((x, y), (r.x, r.y)) <= HOP_RANGE_M
+
     async def _land_on_ugv(self, leg: Leg) -> None:
         r = leg.rendezvous
         if r is None:
@@ -375,14 +391,26 @@ class UavExecutor(_Executor):
         await self._land((r.lat, r.lon))
         if self.hub.settle(self.id, prefer=r.ugv).host == r.ugv:
             return  # the UGV was within the dock radius at touch-down: it took the UAV on board
-        self.hub.set_phase(self.id, f"waiting for {r.ugv} (landed)")
+        # Not "waiting for ...": on the ground the UAV spends nothing, so a better plan may be
+        # adopted meanwhile (`live.busy`); the wait ends with it.
+        self.hub.set_phase(self.id, f"landed, waiting for {r.ugv}")
         await self._disarmed()
         deadline = self.t0 + r.t_s + STALL_S
-        await self.hub.until(lambda: self._parked_for_us(r) or self.hub.now() > deadline)
+
+        def over() -> bool:
+            return (
+                self._parked_for_us(r)
+                or self._new_plan() is not None
+                or not self._coming(r)
+                or self.hub.now() > deadline
+            )
+
+        await self.hub.until(over)
         if not self._parked_for_us(r):
-            log.warning("%s: %s did not come to the rendezvous; replanning", self.id, r.ugv)
-            self.hub.replan_requested = True
-            self.hub.poke()
+            if self._new_plan() is None:
+                log.warning("%s: %s is not coming to the rendezvous; replanning", self.id, r.ugv)
+                self.hub.replan_requested = True
+                self.hub.poke()
             return
         await self._launch(self._hop_items(r.ugv))
         self.hub.set_phase(self.id, "landing")
@@ -439,6 +467,7 @@ class UgvExecutor(_Executor):
         changed = self.id in active.changed or not self.items
         if vm is not None and vm.legs and changed:
             self.items, self.holds, self.released = vm.legs[0].items, vm.holds, set()
+            self.hub.released_holds[self.id] = self.released
         elif vm is not None:
             self.holds = vm.holds  # same items; the hold times are the new plan's
         return changed and bool(self.items)

@@ -90,6 +90,7 @@ class Hub:
     active: ActivePlan | None = None
     hosts: dict[str, str | None] = field(default_factory=dict)  # UAV on the ground -> its pad
     parked: dict[str, Hold | str | None] = field(default_factory=dict)  # UGV -> hold / "end"
+    released_holds: dict[str, set[int]] = field(default_factory=dict)  # UGV -> hold seqs passed
     lost: set[str] = field(default_factory=set)
     lost_since: dict[str, float] = field(default_factory=dict)
     counters: Counters = field(default_factory=Counters)

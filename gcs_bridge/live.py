@@ -50,6 +50,7 @@ __all__ = [
     "StepRequest",
     "StepResult",
     "fit",
+    "missed_rendezvous",
     "plan_step",
     "planning_fleet",
 ]
@@ -184,6 +185,26 @@ def choose_missions(
         return at_lag
     at_0 = plan_to_missions(plan, hub.fleet, hub.frame, from_t=0.0, world=hub.world)
     return {vid: (at_0 if fits[vid].from_plan_start else at_lag)[vid] for vid in at_lag}
+
+
+def missed_rendezvous(
+    fits: Mapping[str, Fit], missions: Mapping[str, VehicleMissions], lag_s: float
+) -> str | None:
+    """Why a late-starting UAV would fly to a UGV rendezvous that is already past, or None.
+
+    A UAV that starts its missions from plan time 0 (`from_plan_start`) reaches its
+    rendezvous up to the compute lag late; a UGV whose missions start at the lag has no
+    hold for a rendezvous before it (`plan_to_missions` drops it), so it drives on and
+    the UAV would wait for a UGV that does not come.
+    """
+    for vid, vm in missions.items():
+        if vm.type != "uav" or not fits[vid].from_plan_start:
+            continue
+        for leg in vm.legs:
+            r = leg.rendezvous
+            if r is not None and r.t_s < lag_s and not fits[r.ugv].from_plan_start:
+                return f"{vid} would meet {r.ugv} at plan time {r.t_s:.0f} s, before {lag_s:.0f} s"
+    return None
 
 
 def busy(hub: Hub) -> str | None:
@@ -351,6 +372,9 @@ class LiveLoop:
         if bad:
             return "does not fit: " + "; ".join(bad)
         new = choose_missions(hub, res.plan, fits, lag)
+        missed = missed_rendezvous(fits, new, lag)
+        if missed is not None:
+            return "does not fit: " + missed
         old = plan_to_missions(
             active.plan,
             hub.fleet,

@@ -300,5 +300,43 @@ async def test_uav_early_for_a_late_ugv_hovers_where_off_pad_landing_is_forbidde
     assert hovering and hovering[-1].t - hovering[0].t > 30.0
 
 
+@pytest.mark.timeout(240)
+async def test_uav_landed_for_a_ugv_that_no_longer_comes_asks_for_a_replan(
+    mavlink_fleet: FleetConfig,
+):
+    """The UGV's mission has no hold for uav1 (a newer plan's): uav1 lands at P, does not wait
+    for it, and asks for a replan; the wait does not hold up the adoption of plans meanwhile."""
+    fleet = mavlink_fleet
+    plan = late_ugv_plan(fleet)
+    async with live_hub(fleet) as (hub, vehicles, _mock):
+        missions = dict(plan_to_missions(plan, fleet, hub.frame, world=hub.world))
+        elsewhere = two_vehicle_plan(
+            fleet,
+            (Breakpoint(0, *B, "wait"), Breakpoint(600, *B, "end")),
+            plan.vehicle("uav2").timeline,  # uav1's part is not used
+            feasible=False,  # site P is never visited
+        )
+        missions["ugv1"] = plan_to_missions(elsewhere, fleet, hub.frame, world=hub.world)["ugv1"]
+        executors = [
+            UavExecutor(hub, vehicles["uav1"], lambda vid, items: None),
+            UgvExecutor(hub, vehicles["ugv1"], lambda vid, items: None),
+        ]
+        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
+        tasks = [asyncio.create_task(e.run()) for e in executors]
+        try:
+            await hub.until(lambda: hub.replan_requested or _failed(tasks), 600.0)
+            await hub.until(lambda: hub.phase("uav1") in ("ground", "done") or _failed(tasks), 60)
+        finally:
+            for task in tasks:
+                task.cancel()
+            results = await asyncio.gather(*tasks, return_exceptions=True)
+        errors = [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
+        assert not errors, errors
+        tel = hub.latest["uav1"]
+        assert not hub.airborne("uav1") and hub.placement("uav1").host is None
+        assert tel.x is not None and tel.y is not None and math.dist((tel.x, tel.y), P) < 15.0
+        assert hub.now() < 400.0  # it did not wait out the stall guard
+
+
 def _failed(tasks: list[asyncio.Task[None]]) -> bool:
     return any(t.done() for t in tasks)

@@ -205,3 +205,31 @@ def test_placement_agrees_with_where_the_mock_seats_a_landing_uav(
         "ugv1": replace(tel("ugv1", *ugv_xy), ground_speed_mps=ugv_v),
     }
     assert place_of(fleet, latest["uav1"], latest).host == seated
+
+
+@pytest.mark.parametrize(
+    ("uav_late", "ugv_late", "lag_s", "missed"),
+    [(True, False, 400.0, True), (True, False, 200.0, False), (True, True, 400.0, False),
+     (False, False, 400.0, False)],
+)  # fmt: skip
+def test_a_late_uav_is_not_sent_to_a_rendezvous_the_ugv_has_passed(
+    mavlink_fleet: FleetConfig, uav_late: bool, ugv_late: bool, lag_s: float, missed: bool
+):
+    """uav1 meets the UGV at plan time 300: adopting the plan 400 s in, with uav1 starting from
+    plan time 0 and the UGV from the lag (which drops its hold), would strand uav1."""
+    from gcs_bridge.live import Fit, missed_rendezvous
+    from gcs_bridge.missions import plan_to_missions
+    from tests.gcs_bridge.test_execution import rendezvous_plan
+    from vehicle_models.geo import LocalFrame
+
+    frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
+    missions = plan_to_missions(rendezvous_plan(mavlink_fleet), mavlink_fleet, frame)
+    fits = {
+        "uav1": Fit(True, from_plan_start=uav_late),
+        "uav2": Fit(True),
+        "ugv1": Fit(True, from_plan_start=ugv_late),
+    }
+    reason = missed_rendezvous(fits, missions, lag_s)
+    assert (reason is not None) == missed
+    if missed:
+        assert reason is not None and reason.startswith("uav1 would meet ugv1 at plan time 300")
