@@ -9,10 +9,10 @@ state happened somewhere between two samples; the rules below decide where the
 record puts it, and they are chosen so that re-simulating the record never
 spends more energy than the vehicle did under the same power curves:
 
-* Compression (greedy longest segments): every breakpoint is a sample, a
-  segment is kept only if every sample it spans lies within `tol_m` of it, and
-  a `move` from sample i to j is no faster than the fastest observed step
-  between them (triangle inequality).
+* Compression (greedy longest segments over the samples): a segment is kept
+  only if every sample it spans lies within `tol_m` of it, so a `move` from
+  sample i to j is no faster than the fastest observed step between them
+  (triangle inequality); the rules below then move a few breakpoints.
 * Stationary drift on the ground is snapped: inside a run of samples standing
   on the ground (`wait`, `landed`, docked on a depot) every sample within
   `tol_m` of the run's anchor takes the anchor's position, so position noise
@@ -52,6 +52,11 @@ orders of magnitude: a UGV's start or stop between two samples prices up to one
 sample interval of standing at Pe_g(0+) - Pe_g(0) = 174 W, a repair that takes
 time from a `wait` likewise, and a UGV pays a docked UAV's charge for up to one
 sample interval more than it did (Eq. 22), at most 310.8 W per docking.
+
+Not exact: under ground rules with landing and take-off windows (arl-strict)
+the model charges nothing during a landing's 30 s, while the mock simulates
+only the windows' energies and charges at once, so such a record's beliefs
+can exceed its re-simulation.
 """
 
 from __future__ import annotations
