@@ -53,6 +53,7 @@ ENERGY_MARGIN = 0.002  # of a UAV's capacity, kept back from every sortie
 UGV_SPEED_MARGIN_MPS = 0.01
 _T_TOL = 1e-6
 TIE_WEIGHT = 0.01
+_HAVEN_BUCKET_S = 5.0
 _GROUND_PAD_S = 0.01  # a ground stay is never shorter than its landing and take-off
 
 
@@ -196,7 +197,8 @@ class Decoder:
             self._ugv_start_index[gid] = len(self._road_points)
             self._road_points.append((st.x, st.y))
         self._uav_params: dict[str, tuple[UavSpec, float, float, float]] = {}
-        self._uav_cache: dict[tuple, _UavOut] = {}  # type: ignore[type-arg]
+        self._uav_cache: dict[tuple, _UavOut] = {}
+        self._haven_cache: dict[tuple, float] = {}  # type: ignore[type-arg]  # type: ignore[type-arg]
         self._ugv_cache: dict[tuple[str, tuple[int, ...]], _Ugv] = {}
         self._paths = self.world.roads.paths_between(self._road_points, math.inf)
         self._path_sites: dict[tuple[int, int], frozenset[int]] = {}
@@ -414,13 +416,28 @@ class Decoder:
             d += math.dist(here, q)
             here = q
         t += d / v
-        best = math.inf
-        for dx, dy in self._depot_xy:
-            best = min(best, math.dist(here, (dx, dy)))
-        best *= epm
-        wait_w = 0.0 if self.rules.off_pad_landing else spec.power.hover_w()
-        for g in ugvs.values():
-            best = min(best, self._ugv_min_cost(g, here, t, v, epm, wait_w, best))
+        # The haven after the sortie, priced at the end of a short time bucket. This is
+        # only the decoder's estimate of what a launch needs: where the sortie really
+        # ends is chosen by `_arrive`, which checks the exact energy.
+        key = (
+            uid,
+            sites[-1] if sites else here,
+            math.floor(t / _HAVEN_BUCKET_S),
+            *map(id, ugvs.values()),
+        )
+        best = self._haven_cache.get(key)
+        if best is None:
+            t_hi = (key[2] + 1) * _HAVEN_BUCKET_S
+            best = math.inf
+            for dx, dy in self._depot_xy:
+                best = min(best, math.dist(here, (dx, dy)))
+            best *= epm
+            wait_w = 0.0 if self.rules.off_pad_landing else spec.power.hover_w()
+            for g in ugvs.values():
+                best = min(best, self._ugv_min_cost(g, here, t_hi, v, epm, wait_w, best))
+            if len(self._haven_cache) > 200_000:
+                self._haven_cache.clear()
+            self._haven_cache[key] = best
         return d * epm + best + self.rules.landing_energy_j + reserve, t, here
 
     def _ugv_min_cost(
