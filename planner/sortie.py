@@ -50,6 +50,7 @@ _KICK_SHARE = 0.7  # of the restarts: from a perturbed elite (else from the best
 class SortieSolver:
     name: str = "sortie"
     seed: int = 0
+    max_moves: int | None = None  # stop after this many moves (reproducible runs), else the budget
 
     def solve(
         self, problem: PlanningProblem, budget: Budget, incumbent: Plan | None = None
@@ -65,7 +66,7 @@ class SortieSolver:
                 starts.append(decoder.decode(routes_of_plan(decoder, incumbent)))
         # Leave time for turning the best few into checked plan files.
         finish_s = min(3.0, 0.25 * budget.remaining())
-        search.run(starts, budget.deadline - finish_s, budget.stopped)
+        search.run(starts, budget.deadline - finish_s, budget.stopped, self.max_moves)
         best: SolverResult | None = None
         failures: list[str] = []
         for dec in search.elite():
@@ -295,7 +296,9 @@ class _Search:
             kept = self.insert(kept, s)
         return self.eval(kept)
 
-    def run(self, starts: list[Decoded], deadline: float, stopped) -> None:  # type: ignore[no-untyped-def]
+    def run(  # type: ignore[no-untyped-def]
+        self, starts: list[Decoded], deadline: float, stopped, max_moves: int | None = None
+    ) -> None:
         """Simulated-annealing LNS in independent lanes, one per start, taken in turn.
 
         A lane that finds nothing better for a while restarts from the best
@@ -317,7 +320,12 @@ class _Search:
                 cand = self.insert(cand, s)
             new = self.eval(cand)
             self.moves += 1
-            frac = min(1.0, (time.monotonic() - t0) / span)
+            if max_moves is not None:
+                frac = self.moves / max_moves
+                if self.moves >= max_moves:
+                    break
+            else:
+                frac = min(1.0, (time.monotonic() - t0) / span)
             temp = max(1e-6, 0.01 * min(lane.best, 1e5) * (1.0 - frac))
             delta = new.cost - lane.current.cost
             if delta <= 0 or self.rng.random() < math.exp(-delta / temp):

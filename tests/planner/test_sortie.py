@@ -97,10 +97,13 @@ def test_incumbent_routes_cover_every_site(corridor):
 
 
 def test_corridor_plan_beats_the_hand_plan(corridor):
-    """Seeded with the constructive plan, 20 s of search ends under the 39.4-min hand plan."""
+    """Seeded with the constructive plan, 400 moves of search end under the 39.4-min hand plan.
+
+    A move count, not a time budget, so the result does not depend on the machine's load.
+    """
     problem, _ = corridor
     incumbent = ConstructiveSolver().solve(problem, Budget.seconds(5)).plan
-    result = SortieSolver().solve(problem, Budget.seconds(20), incumbent)
+    result = SortieSolver(max_moves=400).solve(problem, Budget.seconds(600), incumbent)
     assert verify(result.plan, problem.fleet, problem.world).ok
     assert result.objective_s <= incumbent.mission_time_s
     print(f"sortie on arl-corridor: {result.objective_s / 60:.1f} min")

@@ -33,129 +33,39 @@ from __future__ import annotations
 import bisect
 import itertools
 import math
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
-from planner.implementation import simulate
-from planner.plan import Breakpoint, Mode, Plan, TaskSitePoint, VehiclePlan
+from planner.plan import Mode, Plan, TaskSitePoint
 from planner.problem import Agent, PlanningProblem
+from planner.sorties.meet import ugv_havens, ugv_min_cost
+from planner.sorties.model import (
+    BREAK,
+    ENERGY_MARGIN,
+    SPEED_MARGIN_MPS,
+    UGV_SPEED_MARGIN_MPS,
+    XY,
+    Decoded,
+    Haven,
+    Launch,
+    Routes,
+    UavDecoded,
+    UavState,
+    UgvTrack,
+    entry,
+    seg_dist,
+)
+from planner.sorties.planfile import plan_of, put
 from planner.transition import VehicleState
 from vehicle_models.specs import UavSpec, UgvSpec
 
-__all__ = ["BREAK", "Decoded", "Decoder", "Routes"]
+__all__ = ["Decoder"]
 
-XY = tuple[float, float]
-BREAK = -1  # in a UAV's route: recharge between the sites before and after
-SPEED_MARGIN_MPS = 0.02  # plan times are rounded to 1 ms
-ENERGY_MARGIN = 0.002  # of a UAV's capacity, kept back from every sortie
-UGV_SPEED_MARGIN_MPS = 0.01
 _T_TOL = 1e-6
-TIE_WEIGHT = 0.01
 _HAVEN_BUCKET_S = 5.0
 _GROUND_PAD_S = 0.01  # a ground stay is never shorter than its landing and take-off
-
-
-@dataclass(frozen=True)
-class Routes:
-    """One candidate: every vehicle's ordered task-site indices (UAVs with BREAKs)."""
-
-    routes: tuple[tuple[int, ...], ...]  # in the decoder's vehicle order
-
-    def with_route(self, i: int, route: Sequence[int]) -> Routes:
-        r = list(self.routes)
-        r[i] = tuple(route)
-        return Routes(tuple(r))
-
-
-@dataclass
-class _Ugv:
-    """A decoded UGV trajectory: breakpoints (t, x, y), stationary after the last."""
-
-    id: str
-    ts: list[float]
-    ps: list[XY]
-    visits: dict[int, float]  # site index -> first time within the visit radius
-    last_site_t: float
-    drive_j: float
-
-    def pos(self, t: float) -> XY:
-        i = bisect.bisect_right(self.ts, t) - 1
-        if i < 0:
-            return self.ps[0]
-        if i >= len(self.ts) - 1:
-            return self.ps[-1]
-        t0, t1 = self.ts[i], self.ts[i + 1]
-        s = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
-        (x0, y0), (x1, y1) = self.ps[i], self.ps[i + 1]
-        return (x0 + s * (x1 - x0), y0 + s * (y1 - y0))
-
-    @property
-    def moving_until(self) -> float:
-        return self.ts[-1]
-
-
-@dataclass
-class _State:
-    t: float
-    p: XY
-    e: float
-    where: str  # "air", "landed", "depot", "ugv"
-    host: str | None = None
-    charge_from: float = 0.0  # when charging may start (after a landing window)
-
-
-@dataclass
-class _UavOut:
-    id: str
-    bps: list[tuple[float, XY, Mode, str | None, int | None]]  # t, p, mode, host, site
-    end_t: float
-    docks: list[tuple[str, float, float]]  # host, t0, t1 (t1 = inf: to the end)
-    gains: dict[str, float]  # UGV id -> energy the UAV took from it
-    covered: set[int]
-    cuts: int
-    feasible: bool
-
-
-@dataclass
-class Decoded:
-    """A candidate in the continuous model: its objective and what it covers."""
-
-    routes: Routes
-    mission_s: float
-    uncovered: frozenset[int]
-    feasible: bool
-    ugvs: dict[str, _Ugv] = field(repr=False)
-    uavs: dict[str, _UavOut] = field(repr=False)
-
-    @property
-    def cost(self) -> float:
-        """The mission time, penalties for what is missing, and a small tie-breaker.
-
-        The objective is a makespan, so most moves leave it unchanged; the sum of
-        every vehicle's own finish time, weighted far below a second, tells the
-        search which of two equally long missions leaves the others more slack.
-        """
-        penalty = 0.0 if self.feasible else 1e6
-        finish = sum(u.end_t for u in self.uavs.values()) + sum(
-            g.last_site_t for g in self.ugvs.values()
-        )
-        return self.mission_s + 1e5 * len(self.uncovered) + penalty + TIE_WEIGHT * finish
-
-
-Launch = tuple[float, list[tuple[float, XY, Mode, str | None]], "_State", str | None]
-"""(time of the sortie's last site, ground breakpoints before it, airborne state, ride host)."""
-
-
-@dataclass(frozen=True)
-class _Haven:
-    kind: str  # "depot" or "ugv"
-    id: str
-    t_land: float  # the instant the dock starts
-    p: XY
-    wait_from: float  # arrival at p (waits until t_land)
-    cost_j: float  # flight + wait + landing energy
 
 
 class Decoder:
@@ -197,9 +107,9 @@ class Decoder:
             self._ugv_start_index[gid] = len(self._road_points)
             self._road_points.append((st.x, st.y))
         self._uav_params: dict[str, tuple[UavSpec, float, float, float]] = {}
-        self._uav_cache: dict[tuple, _UavOut] = {}
+        self._uav_cache: dict[tuple, UavDecoded] = {}
         self._haven_cache: dict[tuple, float] = {}  # type: ignore[type-arg]  # type: ignore[type-arg]
-        self._ugv_cache: dict[tuple[str, tuple[int, ...]], _Ugv] = {}
+        self._ugv_cache: dict[tuple[str, tuple[int, ...]], UgvTrack] = {}
         self._paths = self.world.roads.paths_between(self._road_points, math.inf)
         self._path_sites: dict[tuple[int, int], frozenset[int]] = {}
 
@@ -236,7 +146,7 @@ class Decoder:
             v = min(v, self.rules.ugv_max_speed_charging_mps)
         return max(0.1, v - UGV_SPEED_MARGIN_MPS)
 
-    def decode_ugv(self, gid: str, route: Sequence[int]) -> _Ugv:
+    def decode_ugv(self, gid: str, route: Sequence[int]) -> UgvTrack:
         st = self.problem.start.vehicle(gid)
         spec = self._ugv_spec(gid)
         v = self.ugv_speed(gid)
@@ -269,16 +179,16 @@ class Decoder:
             last = ts[-1]  # it ends its drive at the site (the plan must not end it moving)
             here = site
         drive = spec.power.power_w(v) * (ts[-1] - ts[0])
-        return _Ugv(gid, ts, ps, visits, last, drive)
+        return UgvTrack(gid, ts, ps, visits, last, drive)
 
     def _first_time_near(self, ts: list[float], ps: list[XY], t_from: float, i: int) -> float:
         c = self.site_xy[i]
         k0 = bisect.bisect_left(ts, t_from - _T_TOL)
         for k in range(max(0, k0), len(ts) - 1):
             a, b = ps[k], ps[k + 1]
-            if _seg_dist(c, a, b) <= self.radius:
+            if seg_dist(c, a, b) <= self.radius:
                 # the first point of the segment within the radius
-                s = _entry(c, a, b, self.radius)
+                s = entry(c, a, b, self.radius)
                 return ts[k] + s * (ts[k + 1] - ts[k])
         return ts[-1]
 
@@ -298,14 +208,14 @@ class Decoder:
         self._uav_params[uid] = (spec, v, epm, reserve)
         return spec, v, epm, reserve
 
-    def _depot_havens(self, p: XY, t: float, v: float, epm: float, charging: bool) -> list[_Haven]:
+    def _depot_havens(self, p: XY, t: float, v: float, epm: float, charging: bool) -> list[Haven]:
         out = []
         for d in self.depots.values():
             if charging and not d.charges_uavs:
                 continue
             dist = math.dist(p, (d.x, d.y))
             out.append(
-                _Haven(
+                Haven(
                     "depot",
                     d.id,
                     t + dist / v,
@@ -316,69 +226,28 @@ class Decoder:
             )
         return out
 
-    def _ugv_havens(
-        self, g: _Ugv, p: XY, t0: float, v: float, epm: float, hover_w: float
-    ) -> list[_Haven]:
+    def _meetings(
+        self, g: UgvTrack, p: XY, t0: float, v: float, epm: float, hover_w: float
+    ) -> list[Haven]:
         """Ways to meet UGV `g` from p at t0: intercept it, or wait for it ahead of it."""
-        landing = self.rules.landing_energy_j
         wait_w = 0.0 if self.rules.off_pad_landing else hover_w
-        out: list[_Haven] = []
-        if self.parked_only:
-            q = g.ps[-1]
-            arrive = t0 + math.dist(p, q) / v
-            tq = max(arrive, g.ts[-1])
-            return [
-                _Haven(
-                    "ugv",
-                    g.id,
-                    tq,
-                    q,
-                    arrive,
-                    math.dist(p, q) * epm + wait_w * (tq - arrive) + landing,
-                )
-            ]
-        ti, qi = self._intercept(g, p, t0, v)
-        out.append(_Haven("ugv", g.id, ti, qi, ti, math.dist(p, qi) * epm + landing))
-        k0 = max(0, bisect.bisect_right(g.ts, t0) - 1)
-        for k in range(k0, len(g.ts)):
-            if k + 1 < len(g.ts):
-                a, b = g.ps[k], g.ps[k + 1]
-                s = _project(p, a, b)
-                tq = g.ts[k] + s * (g.ts[k + 1] - g.ts[k])
-                q = (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]))
-            else:
-                q, tq = g.ps[-1], g.ts[-1]
-            arrive = t0 + math.dist(p, q) / v
-            if arrive > tq:
-                continue  # the UGV has passed: the intercept covers it
-            cost = math.dist(p, q) * epm + wait_w * (tq - arrive) + landing
-            out.append(_Haven("ugv", g.id, tq, q, arrive, cost))
-        return out
+        return ugv_havens(
+            g,
+            p,
+            t0,
+            v,
+            epm,
+            wait_w=wait_w,
+            landing_j=self.rules.landing_energy_j,
+            parked_only=self.parked_only,
+        )
 
-    def _intercept(self, g: _Ugv, p: XY, t0: float, v: float) -> tuple[float, XY]:
-        """The earliest t >= t0 with |p_g(t) - p| <= v (t - t0) (the UGV is slower)."""
-
-        def gap(t: float) -> float:
-            return v * (t - t0) - math.dist(g.pos(t), p)
-
-        k0 = max(0, bisect.bisect_right(g.ts, t0) - 1)
-        lo = t0
-        for k in range(k0 + 1, len(g.ts)):
-            hi = g.ts[k]
-            if hi <= t0:
-                continue
-            if gap(hi) >= 0.0:
-                for _ in range(40):
-                    mid = 0.5 * (lo + hi)
-                    if gap(mid) >= 0.0:
-                        hi = mid
-                    else:
-                        lo = mid
-                return hi, g.pos(hi)
-            lo = hi
-        q = g.ps[-1]
-        t = max(g.ts[-1], t0 + math.dist(p, q) / v)
-        return t, q
+    def _meet_cost(
+        self, g: UgvTrack, p: XY, t0: float, v: float, epm: float, wait_w: float, bound: float
+    ) -> float:
+        return ugv_min_cost(
+            g, p, t0, v, epm, wait_w=wait_w, bound=bound, parked_only=self.parked_only
+        )
 
     # -- pads --------------------------------------------------------------------------------
 
@@ -404,7 +273,7 @@ class Decoder:
     # -- one UAV -------------------------------------------------------------------------------
 
     def _sortie_need(
-        self, uid: str, sites: Sequence[int], p: XY, t: float, ugvs: dict[str, _Ugv]
+        self, uid: str, sites: Sequence[int], p: XY, t: float, ugvs: dict[str, UgvTrack]
     ) -> tuple[float, float, XY]:
         """Energy to fly `sites` from p (airborne at t) and reach the cheapest haven."""
         spec, v, epm, reserve = self._uav(uid)
@@ -434,49 +303,18 @@ class Decoder:
             best *= epm
             wait_w = 0.0 if self.rules.off_pad_landing else spec.power.hover_w()
             for g in ugvs.values():
-                best = min(best, self._ugv_min_cost(g, here, t_hi, v, epm, wait_w, best))
+                best = min(best, self._meet_cost(g, here, t_hi, v, epm, wait_w, best))
             if len(self._haven_cache) > 200_000:
                 self._haven_cache.clear()
             self._haven_cache[key] = best
         return d * epm + best + self.rules.landing_energy_j + reserve, t, here
 
-    def _ugv_min_cost(
-        self, g: _Ugv, p: XY, t0: float, v: float, epm: float, wait_w: float, bound: float
-    ) -> float:
-        """The cheapest way to meet UGV g from p at t0 (flight and waiting energy)."""
-        if self.parked_only:
-            q = g.ps[-1]
-            arrive = t0 + math.dist(p, q) / v
-            return math.dist(p, q) * epm + wait_w * max(0.0, g.ts[-1] - arrive)
-        best = math.inf
-        lower = math.inf  # distance to the UGV's whole future path: no meeting is cheaper
-        k0 = max(0, bisect.bisect_right(g.ts, t0) - 1)
-        ts, ps = g.ts, g.ps
-        n = len(ts)
-        for k in range(k0, n):
-            if k + 1 < n:
-                a, b = ps[k], ps[k + 1]
-                sk = _project(p, a, b)
-                tq = ts[k] + sk * (ts[k + 1] - ts[k])
-                q = (a[0] + sk * (b[0] - a[0]), a[1] + sk * (b[1] - a[1]))
-            else:
-                q, tq = ps[-1], ts[-1]
-            dist = math.dist(p, q)
-            lower = min(lower, dist)
-            arrive = t0 + dist / v
-            if arrive <= tq:
-                best = min(best, dist * epm + wait_w * (tq - arrive))
-        if best > lower * epm and lower * epm < bound:
-            _, qi = self._intercept(g, p, t0, v)
-            best = min(best, math.dist(p, qi) * epm)
-        return best
-
     def _launches(
         self,
         uid: str,
-        st: _State,
+        st: UavState,
         sites: Sequence[int],
-        ugvs: dict[str, _Ugv],
+        ugvs: dict[str, UgvTrack],
         occ: dict[str, list[tuple[float, float]]],
     ) -> list[Launch]:
         """Feasible ways to start a sortie."""
@@ -504,7 +342,7 @@ class Decoder:
                     e = spec.charged(e, t_off - r.takeoff_time_s - st.charge_from)
             if e >= need:
                 _, t_last, _ = self._sortie_need(uid, sites, st.p, t_off, ugvs)
-                air = _State(t_off, st.p, e - r.takeoff_energy_j, "air")
+                air = UavState(t_off, st.p, e - r.takeoff_energy_j, "air")
                 bps = [(st.t, st.p, ground_mode, st.host if st.where == "depot" else None)]
                 out.append((t_last, bps, air, None))
             # board a UGV standing here
@@ -523,10 +361,10 @@ class Decoder:
     def _ride(
         self,
         uid: str,
-        st: _State,
+        st: UavState,
         sites: Sequence[int],
-        g: _Ugv,
-        ugvs: dict[str, _Ugv],
+        g: UgvTrack,
+        ugvs: dict[str, UgvTrack],
         occ: dict[str, list[tuple[float, float]]],
     ) -> Launch | None:
         """Ride UGV g from st.t; take off as soon as the charge covers the sortie."""
@@ -570,23 +408,23 @@ class Decoder:
         p = g.pos(found)
         _, t_last, _ = self._sortie_need(uid, sites, p, found, ugvs)
         bps = [(st.t, g.pos(st.t), "dock", g.id)]
-        return (t_last, bps, _State(found, p, e, "air"), g.id)
+        return (t_last, bps, UavState(found, p, e, "air"), g.id)
 
     def _arrive(
         self,
         uid: str,
-        st: _State,
-        ugvs: dict[str, _Ugv],
+        st: UavState,
+        ugvs: dict[str, UgvTrack],
         occ: dict[str, list[tuple[float, float]]],
         charging: bool,
-    ) -> list[_Haven]:
+    ) -> list[Haven]:
         spec, v, epm, reserve = self._uav(uid)
         floor = reserve - ENERGY_MARGIN * spec.capacity_j
         havens = self._depot_havens(st.p, st.t, v, epm, charging)
         for g in ugvs.values():
             options = [
                 h
-                for h in self._ugv_havens(g, st.p, st.t, v, epm, spec.power.hover_w())
+                for h in self._meetings(g, st.p, st.t, v, epm, spec.power.hover_w())
                 if st.e - h.cost_j >= floor
             ]
             # the earliest meeting and the cheapest one are the ones worth trying
@@ -599,9 +437,9 @@ class Decoder:
         self,
         uid: str,
         route: Sequence[int],
-        ugvs: dict[str, _Ugv],
+        ugvs: dict[str, UgvTrack],
         occ: dict[str, list[tuple[float, float]]],
-    ) -> _UavOut:
+    ) -> UavDecoded:
         spec, v, epm, _ = self._uav(uid)
         r = self.rules
         s0 = self.problem.start.vehicle(uid)
@@ -632,13 +470,13 @@ class Decoder:
                 continue
             _, lbps, air, ride = launch
             for t, p, mode, host in lbps:
-                _put(bps, (t, p, mode, host, None))
+                put(bps, (t, p, mode, host, None))
             if ride is not None:
                 docks.append((ride, lbps[0][0], air.t))
                 gains[ride] = gains.get(ride, 0.0) + max(0.0, air.e + r.takeoff_energy_j - st.e)
             elif st.where == "depot":
                 docks.append((st.host, st.t, air.t))  # type: ignore[arg-type]
-            _put(bps, (air.t, air.p, "move", None, None))
+            put(bps, (air.t, air.p, "move", None, None))
             here, t, e = air.p, air.t, air.e
             for s in sites:
                 q = self.site_xy[s]
@@ -646,9 +484,9 @@ class Decoder:
                 covered |= self._leg_sites(here, q)
                 t += d / v
                 e -= d * epm
-                _put(bps, (t, q, "move", None, s))
+                put(bps, (t, q, "move", None, s))
                 here = q
-            st = _State(t, here, e, "air")
+            st = UavState(t, here, e, "air")
             last = k == len(sorties) - 1
             havens = self._arrive(uid, st, ugvs, occ, charging=not last)
             havens = [h for h in havens if self._pad_free(occ, h.id, h.t_land, h.t_land + 1.0)]
@@ -660,7 +498,7 @@ class Decoder:
             else:
                 nxt = sorties[k + 1]
 
-                def score(h: _Haven, st: _State = st, nxt: list[int] = nxt) -> float:
+                def score(h: Haven, st: UavState = st, nxt: list[int] = nxt) -> float:
                     sh = self._landed_state(st, h)
                     best = self._best_launch(uid, sh, nxt, ugvs, occ)
                     return best[0] if best is not None else math.inf
@@ -668,11 +506,11 @@ class Decoder:
                 h = min(havens, key=score)
             covered |= self._leg_sites(here, h.p)
             if h.wait_from > t + _T_TOL:
-                _put(bps, (h.wait_from, h.p, "move", None, None))  # arrival at the wait point
+                put(bps, (h.wait_from, h.p, "move", None, None))  # arrival at the wait point
             if h.t_land > h.wait_from + _T_TOL:
                 wait_mode: Mode = "landed" if r.off_pad_landing else "hover"
-                _put(bps, (h.wait_from, h.p, wait_mode, None, None))
-            _put(bps, (h.t_land, h.p, "dock", h.id, None))
+                put(bps, (h.wait_from, h.p, wait_mode, None, None))
+            put(bps, (h.t_land, h.p, "dock", h.id, None))
             st = self._landed_state(st, h)
             k += 1
         end_t = st.t + (r.landing_time_s if st.where != "air" else 0.0)
@@ -685,18 +523,18 @@ class Decoder:
             if havens:
                 h = min(havens, key=lambda h: (h.t_land, h.cost_j))
                 if st.where == "landed":
-                    _put(bps, (st.t, st.p, "move", None, None))
-                _put(bps, (h.t_land, h.p, "dock", h.id, None))
+                    put(bps, (st.t, st.p, "move", None, None))
+                put(bps, (h.t_land, h.p, "dock", h.id, None))
                 end_t = h.t_land + r.landing_time_s
                 docks.append((h.id, h.t_land, math.inf))
             else:
                 feasible = False
         if not bps:
             bps.append((0.0, st.p, "landed" if st.where == "landed" else "hover", None, None))
-        return _UavOut(uid, bps, end_t, docks, gains, covered, cuts, feasible)
+        return UavDecoded(uid, bps, end_t, docks, gains, covered, cuts, feasible)
 
-    def _landed_state(self, st: _State, h: _Haven) -> _State:
-        return _State(
+    def _landed_state(self, st: UavState, h: Haven) -> UavState:
+        return UavState(
             h.t_land,
             h.p,
             st.e - h.cost_j,
@@ -729,7 +567,7 @@ class Decoder:
                 self._ugv_cache[key] = self.decode_ugv(gid, key[1])
             ugvs[gid] = self._ugv_cache[key]
         occ: dict[str, list[tuple[float, float]]] = {}
-        uavs: dict[str, _UavOut] = {}
+        uavs: dict[str, UavDecoded] = {}
         ugv_key = tuple(cand.routes[self.index[g]] for g in self.ugv_ids)
         for uid in self.uav_ids:
             route = cand.routes[self.index[uid]]
@@ -762,125 +600,19 @@ class Decoder:
                 feasible = False
         return Decoded(cand, mission, uncovered, feasible, ugvs, uavs)
 
-    # -- the plan file ---------------------------------------------------------------------------
-
     def to_plan(self, dec: Decoded) -> Plan:
-        t_end = _ceil_ms(max(dec.mission_s, 1e-3)) + 0.05  # room for the rounding below
-        vehicles: list[VehiclePlan] = []
-        for v in self.problem.fleet.vehicles:
-            if v.id not in self.index:
-                continue
-            start = self.problem.start.vehicle(v.id)
-            if v.id in dec.ugvs:
-                g = dec.ugvs[v.id]
-                pts = [(t, p, "move", None, None) for t, p in zip(g.ts, g.ps, strict=True)]
-                t_last, p_last, *_ = pts[-1]
-                pts[-1] = (t_last, p_last, "wait", None, None)
-                tl = _timeline(pts, t_end)
-                vehicles.append(VehiclePlan(v.id, "ugv", start.energy_j, tl))
-            else:
-                u = dec.uavs[v.id]
-                last = u.bps[-1]
-                end_at = None
-                if last[2] == "dock" and last[3] in dec.ugvs:
-                    end_at = dec.ugvs[last[3]].pos(t_end)  # it rides its host to the end
-                tl = _timeline(u.bps, t_end, end_at)
-                vehicles.append(VehiclePlan(v.id, "uav", start.energy_j, tl))
-        draft = Plan(
-            scenario=self.world.scenario,
-            origin_lat=self.world.origin_lat,
-            origin_lon=self.world.origin_lon,
-            task_sites=tuple(self.sites),
-            vehicles=tuple(vehicles),
-            mission_time_s=t_end,
-            coverage_time_s=None,
-        )
-        sim = simulate(draft, self.problem.fleet, self.world)
-        return replace(
-            draft, coverage_time_s=sim.coverage_time_s, mission_time_s=sim.mission_time_s
-        )
+        return plan_of(self.problem, dec)
 
 
-def _initial_state(s0: VehicleState, depots: dict, ugvs: dict[str, _Ugv]) -> _State:  # type: ignore[type-arg]
+def _initial_state(s0: VehicleState, depots: dict, ugvs: dict[str, UgvTrack]) -> UavState:  # type: ignore[type-arg]
     p = (s0.x, s0.y)
     if s0.airborne:
-        return _State(0.0, p, s0.energy_j, "air")
+        return UavState(0.0, p, s0.energy_j, "air")
     if s0.host is not None and s0.host in ugvs:
-        return _State(0.0, p, s0.energy_j, "ugv", s0.host)
+        return UavState(0.0, p, s0.energy_j, "ugv", s0.host)
     if s0.host is not None and s0.host in depots:
-        return _State(0.0, p, s0.energy_j, "depot", s0.host)
+        return UavState(0.0, p, s0.energy_j, "depot", s0.host)
     for d in depots.values():
         if math.dist(p, (d.x, d.y)) <= 30.0:
-            return _State(0.0, p, s0.energy_j, "depot", d.id)
-    return _State(0.0, p, s0.energy_j, "landed")
-
-
-def _put(bps: list, bp: tuple) -> None:  # type: ignore[type-arg]
-    """Append a breakpoint; one at the same instant replaces the previous one."""
-    if bps and bp[0] <= bps[-1][0] + _T_TOL:
-        t_prev = bps[-1][0]
-        site = (
-            bp[4]
-            if len(bp) > 4 and bp[4] is not None
-            else (bps[-1][4] if len(bps[-1]) > 4 else None)
-        )
-        bps[-1] = (max(t_prev, bp[0]), bp[1], bp[2], bp[3], site)
-        return
-    bps.append(bp if len(bp) == 5 else (*bp, None))
-
-
-def _ceil_ms(t: float) -> float:
-    return math.ceil(t * 1000.0 - 1e-6) / 1000.0
-
-
-def _timeline(
-    pts: Iterable[tuple[float, XY, Mode, str | None, int | None]],
-    t_end: float,
-    end_at: XY | None = None,
-) -> tuple[Breakpoint, ...]:
-    """Breakpoints rounded up to whole milliseconds (never faster than planned), closed at t_end."""
-    out: list[Breakpoint] = []
-    t_raw = 0.0
-    for t, p, mode, host, _site in pts:
-        tr = _ceil_ms(t)
-        if out and out[-1].mode == "move":
-            # every rounded move lasts at least as long as planned
-            tr = max(tr, out[-1].t + _ceil_ms(t - t_raw))
-        t_raw = t
-        if out and tr <= out[-1].t:
-            if mode != "move" or out[-1].mode == "move":
-                out[-1] = replace(out[-1], x=p[0], y=p[1], mode=mode, host=host)
-            continue
-        if tr >= t_end:
-            break
-        out.append(Breakpoint(tr, p[0], p[1], mode, host=host))
-    last = out[-1]
-    if last.mode == "move":
-        raise ValueError("a timeline cannot end moving")
-    x, y = (last.x, last.y) if end_at is None else end_at
-    out.append(Breakpoint(t_end, x, y, "end", host=last.host if last.mode == "dock" else None))
-    return tuple(out)
-
-
-def _project(c: XY, a: XY, b: XY) -> float:
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    L2 = dx * dx + dy * dy
-    if L2 <= 0.0:
-        return 0.0
-    return min(1.0, max(0.0, ((c[0] - a[0]) * dx + (c[1] - a[1]) * dy) / L2))
-
-
-def _seg_dist(c: XY, a: XY, b: XY) -> float:
-    s = _project(c, a, b)
-    return math.dist(c, (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])))
-
-
-def _entry(c: XY, a: XY, b: XY, r: float) -> float:
-    """The first s in [0, 1] with |a + s (b - a) - c| <= r (the segment is known to reach it)."""
-    fx, fy = a[0] - c[0], a[1] - c[1]
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    A, B, C = dx * dx + dy * dy, 2.0 * (fx * dx + fy * dy), fx * fx + fy * fy - r * r
-    if C <= 0.0 or A == 0.0:
-        return 0.0
-    disc = max(0.0, B * B - 4.0 * A * C)
-    return min(1.0, max(0.0, (-B - math.sqrt(disc)) / (2.0 * A)))
+            return UavState(0.0, p, s0.energy_j, "depot", d.id)
+    return UavState(0.0, p, s0.energy_j, "landed")
