@@ -1,4 +1,4 @@
-"""Per-vehicle executors: a UAV's legs between dockings, a UGV's mission with its holds.
+"""The UAV executor (a UAV's legs between dockings) and what both vehicle executors share.
 
 A UAV leg (issue 5, item 6): wait on the pad until the planned departure (mission
 time) and the planned departure energy (the bridge owns the charge: it watches
@@ -27,10 +27,7 @@ it does not hold up replanning (`live.busy`): a new plan ends the wait, and so
 does a UGV mission that no longer holds for the UAV (or `STALL_S`), which asks
 for a replan.
 
-The UGV flies one mission; at each NAV_LOITER_UNLIM hold it waits until the
-UAVs of that rendezvous have landed on it or taken off from it and the
-planned release time has come, then MISSION_SET_CURRENT (as
-MAV_CMD_DO_SET_MISSION_CURRENT) moves it on.
+The UGV's executor is `gcs_bridge.ugv_execution`.
 
 A new plan (`Hub.active` with a higher version) replaces the legs still to
 fly. A UAV in the air whose missions changed gets its new current leg (cut at
@@ -60,10 +57,10 @@ from gcs_bridge.mavlink import (
     Telemetry,
     Vehicle,
 )
-from gcs_bridge.missions import MAV_CMD_NAV_LOITER_UNLIM, Hold, Leg, Rendezvous, hop_mission
+from gcs_bridge.missions import MAV_CMD_NAV_LOITER_UNLIM, Leg, Rendezvous, hop_mission
 from gcs_bridge.missions import MissionItem as PlannedItem
 
-__all__ = ["ExecutionError", "UavExecutor", "UgvExecutor", "to_wire"]
+__all__ = ["ExecutionError", "OnUpload", "UavExecutor", "VehicleExecutor", "to_wire"]
 
 log = logging.getLogger(__name__)
 
@@ -99,7 +96,7 @@ def to_wire(items: Sequence[PlannedItem]) -> list[MissionItem]:
     ]
 
 
-class _Executor:
+class VehicleExecutor:
     """What both executors share: the vehicle, the hub, retried commands, plan versions."""
 
     def __init__(self, hub: Hub, vehicle: Vehicle, on_upload: OnUpload) -> None:
@@ -158,7 +155,7 @@ class _Executor:
         return (tel.ground_speed_mps or 0.0) < STILL_MPS
 
 
-class UavExecutor(_Executor):
+class UavExecutor(VehicleExecutor):
     """Flies a UAV's legs, one mission each, and lands it on parked UGVs."""
 
     def __init__(self, hub: Hub, vehicle: Vehicle, on_upload: OnUpload) -> None:
@@ -167,6 +164,7 @@ class UavExecutor(_Executor):
         self.flown = 0
         self.capacity = hub.fleet.vehicle(self.id).battery_j
         self.uploaded: tuple[PlannedItem, ...] = ()
+        self._refused: tuple[int, int] | None = None  # (plan version, leg) it would not start
 
     def _sync(self) -> bool:
         """Take the legs of a newly adopted plan; True if our missions changed in it."""
@@ -215,8 +213,28 @@ class UavExecutor(_Executor):
             return self._parked_for_us(hop)
         ugv = leg.takes_off_from
         if ugv is not None and self.hub.types.get(ugv) == "ugv":
-            return self.hub.ugv_parked_for(ugv, self.id)
+            return self._aboard(ugv, leg) and self.hub.ugv_parked_for(ugv, self.id)
         return True
+
+    def _aboard(self, ugv: str, leg: Leg) -> bool:
+        """On `ugv`, or standing within its dock radius: a leg planned from it can start here.
+
+        Otherwise the plan has the UAV on a UGV it is not on (left behind where it stood):
+        flying the leg from here would start it kilometres short of its battery's reach, so
+        it waits on the ground and asks for a replan (once per leg).
+        """
+        if self.hub.placement(self.id).host == ugv:
+            return True
+        u, radius = self.hub.latest[ugv], self.hub.fleet.rules.dock_radius_m
+        if u.x is not None and u.y is not None and self._dist(u.x, u.y) <= radius:
+            return True
+        if self._refused != (self.version, leg.index):
+            self._refused = (self.version, leg.index)
+            log.warning("%s: leg %d starts on %s, which it is not on; replanning",
+                        self.id, leg.index, ugv)  # fmt: skip
+            self.hub.replan_requested = True
+            self.hub.poke()
+        return False
 
     def _hop_target(self, leg: Leg) -> Rendezvous | None:
         """The rendezvous of a leg from the ground off-pad to a UGV close by (a hop), or None."""
@@ -447,99 +465,3 @@ class UavExecutor(_Executor):
         except TimeoutError:
             return
         self.hub.event("charge", vehicle=self.id, host=host, energy_j=round(e0))
-
-
-class UgvExecutor(_Executor):
-    """Drives the UGV's mission and parks it at each hold until its UAVs are done."""
-
-    def __init__(self, hub: Hub, vehicle: Vehicle, on_upload: OnUpload) -> None:
-        super().__init__(hub, vehicle, on_upload)
-        self.items: tuple[PlannedItem, ...] = ()
-        self.holds: tuple[Hold, ...] = ()
-        self.released: set[int] = set()
-
-    def _sync(self) -> bool:
-        active = self._new_plan()
-        if active is None:
-            return False
-        self.version, self.t0 = active.version, active.t0
-        vm = active.missions.get(self.id)
-        changed = self.id in active.changed or not self.items
-        if vm is not None and vm.legs and changed:
-            self.items, self.holds, self.released = vm.legs[0].items, vm.holds, set()
-            self.hub.released_holds[self.id] = self.released
-        elif vm is not None:
-            self.holds = vm.holds  # same items; the hold times are the new plan's
-        return changed and bool(self.items)
-
-    async def run(self) -> None:
-        await self.hub.until(lambda: self._new_plan() is not None)
-        while True:
-            if self._sync():
-                await self._start()
-            await self.hub.until(
-                lambda: (
-                    self._new_plan() is not None
-                    or self._at_hold() is not None
-                    or (self._complete() and self.hub.parked.get(self.id) != "end")
-                )
-            )
-            if self._new_plan() is not None:
-                continue
-            hold = self._at_hold()
-            if hold is not None:
-                await self._serve(hold)
-            elif self._complete():
-                self.hub.parked[self.id] = "end"
-                self.hub.set_phase(self.id, "parked (end)")
-
-    async def _start(self) -> None:
-        self.hub.parked[self.id] = None
-        self.hub.set_phase(self.id, "starting", "1/1")
-        await self._upload(self.items, "1/1")
-        await self._set_current(0)
-        if not self.tel.armed:
-            await self._retrying("arm", lambda: self.vehicle.arm())
-        await self._retrying("mission start", lambda: self.vehicle.start_mission())
-        self.hub.set_phase(self.id, "driving")
-
-    def _at_hold(self) -> Hold | None:
-        for h in self.holds:
-            if h.seq in self.released or self.tel.mission_current != h.seq:
-                continue
-            if self._dist(h.x, h.y) <= AT_POINT_M and self._still():
-                return h
-        return None
-
-    def _complete(self) -> bool:
-        if not self.items or self.tel.mission_current != len(self.items) - 1:
-            return False
-        last = self.items[-1]
-        x, y, _ = self.hub.frame.to_local(last.lat, last.lon)
-        return self._dist(x, y) <= AT_POINT_M and self._still()
-
-    def _released(self, hold: Hold) -> bool:
-        for uav in hold.landing:
-            if self.hub.airborne(uav) or self.hub.placement(uav).host != self.id:
-                return False
-        for uav in hold.departing:
-            if not self.hub.airborne(uav) or self.hub.phase(uav) != "flying":
-                return False
-        return self.hub.now() >= self.t0 + hold.release_after_s
-
-    async def _serve(self, hold: Hold) -> None:
-        """Parked at a hold: wait for its UAVs and its release time, then move on."""
-        self.hub.parked[self.id] = hold
-        who = ",".join((*hold.landing, *hold.departing))
-        self.hub.set_phase(self.id, f"parked for {who}")
-        self.hub.event(
-            "hold", vehicle=self.id, landing=list(hold.landing), departing=list(hold.departing)
-        )
-        await self.hub.until(lambda: self._new_plan() is not None or self._released(hold))
-        if self._new_plan() is not None:
-            return
-        self.released.add(hold.seq)
-        self.hub.parked[self.id] = None
-        await self._set_current(hold.seq + 1)
-        self.hub.set_phase(self.id, "driving")
-        self.hub.event("release", vehicle=self.id, seq=hold.seq)

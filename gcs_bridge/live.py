@@ -20,6 +20,10 @@ most the compute lag, which the energy and rendezvous gates of
 `execution.py` absorb and the next replan accounts for. No plan is adopted
 while a UAV takes off, waits over a rendezvous or lands.
 
+An incumbent that has a UAV on a UGV it is not on (`stale_hosts`: the plan
+cannot be flown any more) is not kept for being short: any new plan that fits
+replaces it.
+
 Then only the vehicles whose missions changed get new uploads (`missions_changed`).
 """
 
@@ -53,6 +57,7 @@ __all__ = [
     "missed_rendezvous",
     "plan_step",
     "planning_fleet",
+    "stale_hosts",
 ]
 
 log = logging.getLogger(__name__)
@@ -207,6 +212,36 @@ def missed_rendezvous(
     return None
 
 
+def stale_hosts(hub: Hub, plan: Plan, plan_t: float) -> str | None:
+    """Why `plan` no longer describes the fleet at plan time `plan_t`, or None.
+
+    A UAV standing on a pad that the plan has docked on a UGV out of the dock radius
+    cannot be brought back to the plan by waiting (the gates of
+    `execution.py` absorb delays, not a UAV left behind): such an incumbent is not kept
+    for being short, and is not handed to the planner as a seed.
+    """
+    sim = simulate(plan, hub.fleet, hub.world)
+    t = min(max(0.0, plan_t), plan.mission_time_s)
+    radius = hub.fleet.rules.dock_radius_m
+    for v in hub.fleet.uavs:
+        tel = hub.latest.get(v.id)
+        if tel is None or tel.x is None or tel.y is None or hub.airborne(v.id):
+            continue
+        planned = sim.host_at(v.id, t)
+        actual = hub.placement(v.id).host
+        if actual is None or planned is None or planned == actual:
+            continue  # off-pad it may be waiting for a late UGV: the gates handle that
+        if sim.host_kind(planned) != "ugv":
+            continue
+        ugv = hub.latest.get(planned)
+        if ugv is None or ugv.x is None or ugv.y is None:
+            continue
+        gap = math.dist((tel.x, tel.y), (ugv.x, ugv.y))
+        if gap > radius:
+            return f"{v.id} is on {actual}, not on {planned} ({gap:.0f} m away)"
+    return None
+
+
 def busy(hub: Hub) -> str | None:
     """Why no plan may be adopted now (a take-off, landing or rendezvous under way), or None."""
     for v in hub.fleet.uavs:
@@ -323,7 +358,12 @@ class LiveLoop:
         problem = self._problem_now()
         hub.planner_status = f"step {step}: planning {len(problem.sites)} sites"
         hub.poke()
-        req = StepRequest(problem, self.solvers, self.step_budget_s, active.plan, t_k - active.t0)
+        stale = stale_hosts(hub, active.plan, t_k - active.t0)
+        if stale is not None:
+            log.warning("step %d: the incumbent is stale (%s); any plan that fits replaces it",
+                        step, stale)  # fmt: skip
+        incumbent = None if stale is not None else active.plan
+        req = StepRequest(problem, self.solvers, self.step_budget_s, incumbent, t_k - active.t0)
         res = await self._solve(req)
         self.last = res
         hub.counters.replans += 1
@@ -334,7 +374,7 @@ class LiveLoop:
                 problem.start,
                 [s.id for s in problem.sites],
             )
-        verdict = self._decide(res, active, t_k)
+        verdict = self._decide(res, active, t_k, keep_if_better=stale is None)
         if verdict is not None:
             hub.planner_status = f"step {step}: kept the incumbent ({verdict})"
             hub.event(
@@ -353,15 +393,17 @@ class LiveLoop:
             compute_s=round(res.compute_s, 2),
         )
 
-    def _decide(self, res: StepResult, active: ActivePlan, t_k: float) -> str | None:
-        """Adopt the new plan if it is better and fits; else say why not."""
+    def _decide(
+        self, res: StepResult, active: ActivePlan, t_k: float, *, keep_if_better: bool = True
+    ) -> str | None:
+        """Adopt the new plan if it is better (or the incumbent is stale) and fits; else why not."""
         hub = self.hub
         if res.plan is None:
             return f"no plan: {res.error}"
         inc_end = active.t0 + active.plan.mission_time_s
         if res.shifted_s is not None:
             inc_end = t_k + res.shifted_s
-        if t_k + res.plan.mission_time_s > inc_end - IMPROVEMENT_S:
+        if keep_if_better and t_k + res.plan.mission_time_s > inc_end - IMPROVEMENT_S:
             return "no better plan"
         why = busy(hub)
         if why is not None:

@@ -33,7 +33,7 @@ __all__ = [
 
 AIRBORNE_ALT_M = 1.0  # relative altitude above which a UAV without EXTENDED_SYS_STATE flies
 MOVING_MPS = 0.3  # ground speed under which a vehicle counts as standing still
-PREFER_M = 1.0  # the pad a UAV was landed on wins over one at most this much nearer
+TIE_M = 1.0  # hosts whose distances differ by less are a tie (landed-on pad, then depot)
 
 
 @dataclass
@@ -94,12 +94,13 @@ def place_of(
     """A UAV's placement from its telemetry and the UGVs' positions, by proximity.
 
     On the ground its host is what the mock's world (and a deck) seats it on: the
-    nearest depot that charges UAVs or UGV within the dock radius, a depot on a tie,
-    and no UGV that drives faster than the rules' docking speed limit. `prefer` (the
-    pad the bridge landed it on) wins when it is within `PREFER_M` of the nearest, so
-    position noise does not move a UAV off the pad it was put on. Only meaningful at a
-    touchdown or at the start: a UAV on the ground does not change host when a UGV
-    drives past (`Hub` keeps the host decided at touchdown).
+    nearest depot that charges UAVs or UGV within the dock radius, and no UGV that
+    drives faster than the rules' docking speed limit. Hosts within `TIE_M` of the
+    nearest are a tie (telemetry rounds positions to 1 cm, GPS is noisier): `prefer`
+    (the pad the bridge landed it on) wins a tie, then a depot, so a UAV standing on a
+    depot where a UGV also stands is on the depot's pad, as the mock seats it at the
+    start. Only meaningful at a touchdown or at the start: a UAV on the ground does not
+    change host when a UGV drives past (`Hub` keeps the host decided at touchdown).
     """
     if is_airborne(tel) or tel.x is None or tel.y is None:
         return Placement(True, None, None)
@@ -109,7 +110,7 @@ def place_of(
     for d in fleet.depots:
         dist = math.dist(here, (d.x, d.y))
         if d.charges_uavs and dist <= rules.dock_radius_m:
-            near.append((round(dist, 2), 0, d.id, "depot"))
+            near.append((dist, 0, d.id, "depot"))
     for ugv in fleet.ugvs:
         u = latest.get(ugv.id)
         if u is None or u.x is None or u.y is None:
@@ -119,12 +120,12 @@ def place_of(
             continue
         dist = math.dist(here, (u.x, u.y))
         if dist <= rules.dock_radius_m:
-            near.append((round(dist, 2), 1, ugv.id, "ugv"))
+            near.append((dist, 1, ugv.id, "ugv"))
     if not near:
         return Placement(False, None, None)
-    best = min(near)
-    preferred = [c for c in near if c[2] == prefer and c[0] <= best[0] + PREFER_M]
-    _, _, host, kind = preferred[0] if preferred else best
+    nearest = min(near)[0]
+    tied = [c for c in near if c[0] <= nearest + TIE_M]
+    _, _, host, kind = min(tied, key=lambda c: (c[2] != prefer, c[1], c[0]))
     return Placement(False, host, kind)
 
 

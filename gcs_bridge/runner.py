@@ -31,7 +31,7 @@ from typing import Any
 
 from rich.console import Console
 
-from gcs_bridge.execution import ExecutionError, UavExecutor, UgvExecutor
+from gcs_bridge.execution import ExecutionError, UavExecutor
 from gcs_bridge.hub import Hub
 from gcs_bridge.live import LiveLoop, planning_fleet, warm_up
 from gcs_bridge.mavlink import LinkEventKind, MavlinkError, Vehicle, open_vehicle
@@ -39,6 +39,7 @@ from gcs_bridge.missions import MissionItem
 from gcs_bridge.mockproc import MockProcess, MockStartError
 from gcs_bridge.mqtt import MqttPublisher, NullPublisher, Publisher
 from gcs_bridge.records import RecordsDir, RunSummary
+from gcs_bridge.ugv_execution import UgvExecutor
 from gcs_bridge.view import LiveView
 from planner.errors import PlanningError
 from planner.implementation import simulate

@@ -11,11 +11,12 @@ from collections.abc import AsyncIterator
 import pytest
 
 from gcs_bridge.executed import Sample
-from gcs_bridge.execution import UavExecutor, UgvExecutor, to_wire
+from gcs_bridge.execution import UavExecutor, to_wire
 from gcs_bridge.hub import ActivePlan, Hub
 from gcs_bridge.mavlink import Vehicle, open_vehicle
 from gcs_bridge.missions import MAV_CMD_NAV_LOITER_UNLIM, plan_to_missions
 from gcs_bridge.mqtt import NullPublisher
+from gcs_bridge.ugv_execution import UgvExecutor
 from planner.implementation import simulate
 from planner.plan import Breakpoint, Plan, TaskSitePoint, VehiclePlan
 from planner.verify import verify
@@ -336,6 +337,50 @@ async def test_uav_landed_for_a_ugv_that_no_longer_comes_asks_for_a_replan(
         assert not hub.airborne("uav1") and hub.placement("uav1").host is None
         assert tel.x is not None and tel.y is not None and math.dist((tel.x, tel.y), P) < 15.0
         assert hub.now() < 400.0  # it did not wait out the stall guard
+
+
+@pytest.mark.timeout(240)
+async def test_a_leg_planned_from_a_ugv_the_uav_is_not_on_is_not_flown(
+    mavlink_fleet: FleetConfig,
+):
+    """The plan has uav1 ride the UGV from B to P and take off there; uav1 really stayed on
+    depot B's pad. When the UGV holds for its take-off 1.2 km away, uav1 does not fly that leg
+    from B (its battery was planned for it from P): it stays on the ground and asks for a
+    replan."""
+    fleet = mavlink_fleet
+    plan = two_vehicle_plan(
+        fleet,
+        (Breakpoint(0, *B, "move"), Breakpoint(300, *P, "wait"), Breakpoint(600, *P, "end")),
+        (
+            Breakpoint(0, *B, "dock", host="ugv1"),
+            Breakpoint(320, *P, "move"),
+            Breakpoint(420, *B, "dock", host="B"),
+            Breakpoint(600, *B, "end", host="B"),
+        ),
+    )
+    async with live_hub(fleet) as (hub, vehicles, mock):
+        assert hub.placement("uav1").host == "B"  # where the mock seats it at the start
+        missions = plan_to_missions(plan, fleet, hub.frame, world=hub.world)
+        uploads: list[str] = []
+        executors = [
+            UavExecutor(hub, vehicles["uav1"], lambda vid, items: uploads.append(vid)),
+            UgvExecutor(hub, vehicles["ugv1"], lambda vid, items: uploads.append(vid)),
+        ]
+        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
+        tasks = [asyncio.create_task(e.run()) for e in executors]
+        try:
+            await hub.until(lambda: hub.replan_requested or _failed(tasks), 600.0)
+            asked_at = hub.now()
+            await asyncio.sleep(2.0)
+        finally:
+            for task in tasks:
+                task.cancel()
+            results = await asyncio.gather(*tasks, return_exceptions=True)
+        errors = [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
+        assert not errors, errors
+        assert asked_at >= 300.0  # when the UGV held for the take-off at P
+        assert uploads == ["ugv1"] and not hub.airborne("uav1")
+        assert mock.world.vehicles["uav1"].site == "depot:B"
 
 
 def _failed(tasks: list[asyncio.Task[None]]) -> bool:

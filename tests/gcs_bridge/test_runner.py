@@ -38,9 +38,11 @@ def test_startup_lines_parse():
     assert parse_startup_line("sitl-mock: serving 3 vehicles, speedup 50") is None
 
 
-def test_uav_on_a_depot_where_a_ugv_stands_is_on_the_depot(mavlink_fleet: FleetConfig):
-    """A UAV standing on depot B next to the UGV is on B's pad (the mock seats it there)."""
-    latest = {"uav1": tel("uav1", 1010.2, 13400.1), "ugv1": tel("ugv1", 1010.0, 13400.0)}
+@pytest.mark.parametrize("uav_xy", [(1010.2, 13400.1), (1010.01, 13400.0), (1009.6, 13400.0)])
+def test_uav_on_a_depot_where_a_ugv_stands_is_on_the_depot(mavlink_fleet: FleetConfig, uav_xy):
+    """A UAV standing on depot B next to the UGV is on B's pad (the mock seats it there at the
+    start), even when rounding puts it a centimetre nearer the UGV."""
+    latest = {"uav1": tel("uav1", *uav_xy), "ugv1": tel("ugv1", 1010.01, 13400.0)}
     place = place_of(mavlink_fleet, latest["uav1"], latest)
     assert (place.airborne, place.host, place.host_kind) == (False, "B", "depot")
     landed_on_ugv = place_of(mavlink_fleet, latest["uav1"], latest, prefer="ugv1")
@@ -233,3 +235,64 @@ def test_a_late_uav_is_not_sent_to_a_rendezvous_the_ugv_has_passed(
     assert (reason is not None) == missed
     if missed:
         assert reason is not None and reason.startswith("uav1 would meet ugv1 at plan time 300")
+
+
+def test_start_placement_agrees_with_the_mock_through_telemetry_rounding(
+    mavlink_fleet: FleetConfig,
+):
+    """At the start every UAV is on depot B's pad in the mock; the bridge, reading positions
+    rounded to 1e-7 degree (GLOBAL_POSITION_INT), puts it there too, not on the UGV beside it."""
+    from sitl_mock import World
+    from vehicle_models.geo import LocalFrame
+
+    world = World(mavlink_fleet)
+    frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
+
+    def seen(vid: str) -> Telemetry:
+        v = world.vehicles[vid]
+        lat, lon, _ = frame.to_geodetic(v.x, v.y)
+        x, y, _ = frame.to_local(round(lat, 7), round(lon, 7))
+        return tel(vid, x, y)
+
+    latest = {v.id: seen(v.id) for v in mavlink_fleet.vehicles}
+    for v in mavlink_fleet.uavs:
+        assert world.vehicles[v.id].site == "depot:B"
+        assert place_of(mavlink_fleet, latest[v.id], latest).host == "B"
+
+
+@pytest.mark.parametrize(
+    ("uav2_host", "ugv_xy", "stale"),
+    [("B", (1360.0, 12250.0), True), ("B", (1010.0, 13400.0), False),
+     ("ugv1", (1360.0, 12250.0), False), (None, (1360.0, 12250.0), False)],
+)  # fmt: skip
+def test_an_incumbent_with_a_uav_on_a_ugv_it_is_not_on_is_stale(
+    mavlink_fleet: FleetConfig, uav2_host: str | None, ugv_xy, stale: bool
+):
+    """The plan has uav2 ride ugv1 from depot B; uav2 still stands on B and the UGV is 1.2 km
+    away: the plan cannot be flown any more. On the UGV, or with the UGV still at B, it can;
+    off-pad (waiting for a late UGV) is left to the execution gates."""
+    from gcs_bridge.hub import Hub
+    from gcs_bridge.live import stale_hosts
+    from gcs_bridge.mqtt import NullPublisher
+    from planner.plan import Breakpoint, Plan, VehiclePlan
+    from planner.world import World
+    from vehicle_models.geo import LocalFrame
+
+    b, p = (1010.0, 13400.0), (1360.0, 12250.0)
+    ugv = VehiclePlan("ugv1", "ugv", 25e6, (Breakpoint(0, *b, "move"), Breakpoint(300, *p, "end")))
+    on_b = (Breakpoint(0, *b, "dock", host="B"), Breakpoint(300, *b, "end", host="B"))
+    riding = (Breakpoint(0, *b, "dock", host="ugv1"), Breakpoint(300, *p, "end", host="ugv1"))
+    uav1 = VehiclePlan("uav1", "uav", 287_700.0, on_b)
+    uav2 = VehiclePlan("uav2", "uav", 287_700.0, riding)
+    plan = Plan("arl-corridor", 39.5, -76.7, (), (uav1, uav2, ugv), 300.0, None)
+    frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
+    hub = Hub(mavlink_fleet, World.from_fleet(mavlink_fleet), frame, 1.0, NullPublisher())
+    uav2_xy = ugv_xy if uav2_host == "ugv1" else b
+    hub.latest = {
+        "uav1": tel("uav1", *b),
+        "uav2": tel("uav2", *uav2_xy),
+        "ugv1": tel("ugv1", *ugv_xy),
+    }
+    hub.hosts = {"uav1": "B", "uav2": uav2_host}
+    reason = stale_hosts(hub, plan, 300.0)
+    assert (reason is not None) == stale, reason

@@ -1,0 +1,116 @@
+"""The UGV executor: one mission along the road, parked at each hold until its UAVs are done.
+
+The UGV flies one mission; at each NAV_LOITER_UNLIM hold it waits until the
+UAVs of that rendezvous have landed on it or taken off from it and the
+planned release time has come, then MISSION_SET_CURRENT (as
+MAV_CMD_DO_SET_MISSION_CURRENT) moves it on. A UGV whose mission changed in a
+new plan gets it re-uploaded and restarted. The holds it has passed are kept
+on the hub (`Hub.released_holds`), so a UAV waiting for it knows whether it is
+still coming.
+"""
+
+from __future__ import annotations
+
+from gcs_bridge.execution import AT_POINT_M, OnUpload, VehicleExecutor
+from gcs_bridge.hub import Hub
+from gcs_bridge.mavlink import Vehicle
+from gcs_bridge.missions import Hold
+from gcs_bridge.missions import MissionItem as PlannedItem
+
+__all__ = ["UgvExecutor"]
+
+
+class UgvExecutor(VehicleExecutor):
+    """Drives the UGV's mission and parks it at each hold until its UAVs are done."""
+
+    def __init__(self, hub: Hub, vehicle: Vehicle, on_upload: OnUpload) -> None:
+        super().__init__(hub, vehicle, on_upload)
+        self.items: tuple[PlannedItem, ...] = ()
+        self.holds: tuple[Hold, ...] = ()
+        self.released: set[int] = set()
+
+    def _sync(self) -> bool:
+        active = self._new_plan()
+        if active is None:
+            return False
+        self.version, self.t0 = active.version, active.t0
+        vm = active.missions.get(self.id)
+        changed = self.id in active.changed or not self.items
+        if vm is not None and vm.legs and changed:
+            self.items, self.holds, self.released = vm.legs[0].items, vm.holds, set()
+            self.hub.released_holds[self.id] = self.released
+        elif vm is not None:
+            self.holds = vm.holds  # same items; the hold times are the new plan's
+        return changed and bool(self.items)
+
+    async def run(self) -> None:
+        await self.hub.until(lambda: self._new_plan() is not None)
+        while True:
+            if self._sync():
+                await self._start()
+            await self.hub.until(
+                lambda: (
+                    self._new_plan() is not None
+                    or self._at_hold() is not None
+                    or (self._complete() and self.hub.parked.get(self.id) != "end")
+                )
+            )
+            if self._new_plan() is not None:
+                continue
+            hold = self._at_hold()
+            if hold is not None:
+                await self._serve(hold)
+            elif self._complete():
+                self.hub.parked[self.id] = "end"
+                self.hub.set_phase(self.id, "parked (end)")
+
+    async def _start(self) -> None:
+        self.hub.parked[self.id] = None
+        self.hub.set_phase(self.id, "starting", "1/1")
+        await self._upload(self.items, "1/1")
+        await self._set_current(0)
+        if not self.tel.armed:
+            await self._retrying("arm", lambda: self.vehicle.arm())
+        await self._retrying("mission start", lambda: self.vehicle.start_mission())
+        self.hub.set_phase(self.id, "driving")
+
+    def _at_hold(self) -> Hold | None:
+        for h in self.holds:
+            if h.seq in self.released or self.tel.mission_current != h.seq:
+                continue
+            if self._dist(h.x, h.y) <= AT_POINT_M and self._still():
+                return h
+        return None
+
+    def _complete(self) -> bool:
+        if not self.items or self.tel.mission_current != len(self.items) - 1:
+            return False
+        last = self.items[-1]
+        x, y, _ = self.hub.frame.to_local(last.lat, last.lon)
+        return self._dist(x, y) <= AT_POINT_M and self._still()
+
+    def _released(self, hold: Hold) -> bool:
+        for uav in hold.landing:
+            if self.hub.airborne(uav) or self.hub.placement(uav).host != self.id:
+                return False
+        for uav in hold.departing:
+            if not self.hub.airborne(uav) or self.hub.phase(uav) != "flying":
+                return False
+        return self.hub.now() >= self.t0 + hold.release_after_s
+
+    async def _serve(self, hold: Hold) -> None:
+        """Parked at a hold: wait for its UAVs and its release time, then move on."""
+        self.hub.parked[self.id] = hold
+        who = ",".join((*hold.landing, *hold.departing))
+        self.hub.set_phase(self.id, f"parked for {who}")
+        self.hub.event(
+            "hold", vehicle=self.id, landing=list(hold.landing), departing=list(hold.departing)
+        )
+        await self.hub.until(lambda: self._new_plan() is not None or self._released(hold))
+        if self._new_plan() is not None:
+            return
+        self.released.add(hold.seq)
+        self.hub.parked[self.id] = None
+        await self._set_current(hold.seq + 1)
+        self.hub.set_phase(self.id, "driving")
+        self.hub.event("release", vehicle=self.id, seq=hold.seq)
