@@ -4,12 +4,17 @@ The UGV flies one mission; at each NAV_LOITER_UNLIM hold it waits until the
 UAVs of that rendezvous have landed on it or taken off from it and the
 planned release time has come, then MISSION_SET_CURRENT (as
 MAV_CMD_DO_SET_MISSION_CURRENT) moves it on. A UGV whose mission changed in a
-new plan gets it re-uploaded and restarted. The holds it has passed are kept
+new plan gets it re-uploaded and restarted. It does not wait for the take-off
+of a UAV that is not on it (a plan that thought it was, `live.stale_hosts`):
+that UAV cannot take off from here. The holds it has passed are kept
 on the hub (`Hub.released_holds`), so a UAV waiting for it knows whether it is
 still coming.
 """
 
 from __future__ import annotations
+
+import logging
+import math
 
 from gcs_bridge.execution import AT_POINT_M, OnUpload, VehicleExecutor
 from gcs_bridge.hub import Hub
@@ -18,6 +23,8 @@ from gcs_bridge.missions import Hold
 from gcs_bridge.missions import MissionItem as PlannedItem
 
 __all__ = ["UgvExecutor"]
+
+log = logging.getLogger(__name__)
 
 
 class UgvExecutor(VehicleExecutor):
@@ -28,6 +35,7 @@ class UgvExecutor(VehicleExecutor):
         self.items: tuple[PlannedItem, ...] = ()
         self.holds: tuple[Hold, ...] = ()
         self.released: set[int] = set()
+        self._skipped: set[str] = set()  # departing UAVs it has stopped waiting for
 
     def _sync(self) -> bool:
         active = self._new_plan()
@@ -94,9 +102,24 @@ class UgvExecutor(VehicleExecutor):
             if self.hub.airborne(uav) or self.hub.placement(uav).host != self.id:
                 return False
         for uav in hold.departing:
+            if not self._aboard(uav):
+                continue  # on the ground elsewhere: it cannot take off from here
             if not self.hub.airborne(uav) or self.hub.phase(uav) != "flying":
                 return False
         return self.hub.now() >= self.t0 + hold.release_after_s
+
+    def _aboard(self, uav: str) -> bool:
+        """In the air (it may have just left), on this UGV, or standing within its dock radius."""
+        if self.hub.airborne(uav) or self.hub.placement(uav).host == self.id:
+            return True
+        u, me = self.hub.latest[uav], self.tel
+        if u.x is None or u.y is None or me.x is None or me.y is None:
+            return True  # no position: keep waiting, as before
+        near = math.dist((u.x, u.y), (me.x, me.y)) <= self.hub.fleet.rules.dock_radius_m
+        if not near and uav not in self._skipped:
+            self._skipped.add(uav)
+            log.warning("%s: %s is to take off from it but is not on it; not waiting", self.id, uav)
+        return near
 
     async def _serve(self, hold: Hold) -> None:
         """Parked at a hold: wait for its UAVs and its release time, then move on."""

@@ -346,7 +346,7 @@ async def test_a_leg_planned_from_a_ugv_the_uav_is_not_on_is_not_flown(
     """The plan has uav1 ride the UGV from B to P and take off there; uav1 really stayed on
     depot B's pad. When the UGV holds for its take-off 1.2 km away, uav1 does not fly that leg
     from B (its battery was planned for it from P): it stays on the ground and asks for a
-    replan."""
+    replan, and the UGV does not wait for a take-off that cannot happen."""
     fleet = mavlink_fleet
     plan = two_vehicle_plan(
         fleet,
@@ -371,7 +371,7 @@ async def test_a_leg_planned_from_a_ugv_the_uav_is_not_on_is_not_flown(
         try:
             await hub.until(lambda: hub.replan_requested or _failed(tasks), 600.0)
             asked_at = hub.now()
-            await asyncio.sleep(2.0)
+            await hub.until(lambda: hub.phase("ugv1") == "parked (end)" or _failed(tasks), 900)
         finally:
             for task in tasks:
                 task.cancel()
