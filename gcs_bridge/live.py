@@ -42,7 +42,7 @@ from gcs_bridge.livestate import system_state
 from gcs_bridge.missions import Hold, VehicleMissions, missions_changed, plan_to_missions
 from planner.errors import PlanningError
 from planner.horizon import shift_plan
-from planner.implementation import AIRBORNE_MODES, simulate
+from planner.implementation import AIRBORNE_MODES, GROUND_MODES, Simulation, simulate
 from planner.iterative import iterative_plan, make_solvers
 from planner.plan import Plan, SolverRecord
 from planner.problem import PlanningProblem
@@ -215,10 +215,10 @@ def missed_rendezvous(
 def stale_hosts(hub: Hub, plan: Plan, plan_t: float) -> str | None:
     """Why `plan` no longer describes the fleet at plan time `plan_t`, or None.
 
-    A UAV standing on a pad that the plan has docked on a UGV out of the dock radius
-    cannot be brought back to the plan by waiting (the gates of
-    `execution.py` absorb delays, not a UAV left behind): such an incumbent is not kept
-    for being short, and is not handed to the planner as a seed.
+    A UAV standing on a pad while the plan has it docked on a UGV out of the dock
+    radius, or flying from one it was last docked on, cannot be brought back to the plan
+    by waiting (the gates of `execution.py` absorb delays, not a UAV left behind): such
+    an incumbent is not kept for being short, and is not handed to the planner as a seed.
     """
     sim = simulate(plan, hub.fleet, hub.world)
     t = min(max(0.0, plan_t), plan.mission_time_s)
@@ -227,7 +227,7 @@ def stale_hosts(hub: Hub, plan: Plan, plan_t: float) -> str | None:
         tel = hub.latest.get(v.id)
         if tel is None or tel.x is None or tel.y is None or hub.airborne(v.id):
             continue
-        planned = sim.host_at(v.id, t)
+        planned = _last_host(sim, v.id, t)
         actual = hub.placement(v.id).host
         if actual is None or planned is None or planned == actual:
             continue  # off-pad it may be waiting for a late UGV: the gates handle that
@@ -240,6 +240,15 @@ def stale_hosts(hub: Hub, plan: Plan, plan_t: float) -> str | None:
         if gap > radius:
             return f"{v.id} is on {actual}, not on {planned} ({gap:.0f} m away)"
     return None
+
+
+def _last_host(sim: Simulation, vid: str, t: float) -> str | None:
+    """The host the plan has the UAV on at t, or, if it flies then, the one it last left."""
+    host = sim.host_at(vid, t)
+    if host is not None:
+        return host
+    grounds = [s for s in sim.segments(vid) if s.mode in GROUND_MODES and s.t0 <= t]
+    return grounds[-1].host if grounds and grounds[-1].mode == "dock" else None
 
 
 def busy(hub: Hub) -> str | None:

@@ -296,3 +296,36 @@ def test_an_incumbent_with_a_uav_on_a_ugv_it_is_not_on_is_stale(
     hub.hosts = {"uav1": "B", "uav2": uav2_host}
     reason = stale_hosts(hub, plan, 300.0)
     assert (reason is not None) == stale, reason
+
+
+def test_an_incumbent_flying_a_uav_from_a_ugv_it_never_boarded_is_stale(
+    mavlink_fleet: FleetConfig,
+):
+    """Past its planned take-off the plan has uav2 in the air, off the UGV it was to ride;
+    uav2 still stands on depot B: the plan is stale all the same."""
+    from gcs_bridge.hub import Hub
+    from gcs_bridge.live import stale_hosts
+    from gcs_bridge.mqtt import NullPublisher
+    from planner.plan import Breakpoint, Plan, VehiclePlan
+    from planner.world import World
+    from vehicle_models.geo import LocalFrame
+
+    b, p = (1010.0, 13400.0), (1360.0, 12250.0)
+    ugv = VehiclePlan("ugv1", "ugv", 25e6, (Breakpoint(0, *b, "move"), Breakpoint(300, *p, "end")))
+    on_b = (Breakpoint(0, *b, "dock", host="B"), Breakpoint(400, *b, "end", host="B"))
+    rides_then_flies = (
+        Breakpoint(0, *b, "dock", host="ugv1"),
+        Breakpoint(300, *p, "move"),
+        Breakpoint(400, *b, "end", host="B"),
+    )
+    uav1 = VehiclePlan("uav1", "uav", 287_700.0, on_b)
+    uav2 = VehiclePlan("uav2", "uav", 287_700.0, rides_then_flies)
+    plan = Plan("arl-corridor", 39.5, -76.7, (), (uav1, uav2, ugv), 400.0, None)
+    frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
+    hub = Hub(mavlink_fleet, World.from_fleet(mavlink_fleet), frame, 1.0, NullPublisher())
+    hub.latest = {"uav1": tel("uav1", *b), "uav2": tel("uav2", *b), "ugv1": tel("ugv1", *p)}
+    hub.hosts = {"uav1": "B", "uav2": "B"}
+    assert stale_hosts(hub, plan, 350.0) is not None
+    hub.hosts["uav2"] = "ugv1"  # had it boarded, the late take-off is the gates' business
+    hub.latest["uav2"] = tel("uav2", *p)
+    assert stale_hosts(hub, plan, 350.0) is None
