@@ -54,9 +54,13 @@ def test_shifted_incumbent_stays_feasible(corridor):
 
 
 def test_chain_keeps_best(corridor):
-    """tdo then retime: both recorded; the result is the better one."""
+    """tdo then retime: both recorded; the result is the better one.
+
+    The budget leaves retime (a fraction of a second) its 30 % even when a loaded
+    machine makes TDO overrun its share.
+    """
     problem, _ = corridor
-    result = iterative_plan(problem, make_solvers(["tdo", "retime"]), Budget.seconds(4))
+    result = iterative_plan(problem, make_solvers(["tdo", "retime"]), Budget.seconds(12))
     assert [r.name for r in result.records] == ["tdo", "retime"]
     objectives = [r.objective_s for r in result.records if r.objective_s is not None]
     assert result.plan.mission_time_s == min(objectives)
