@@ -86,6 +86,13 @@ def _not(a: z3.BoolRef) -> z3.BoolRef:
     return z3.BoolRef(z3.Z3_mk_not(_CTX.ref(), a.as_ast()), _CTX)
 
 
+def _never() -> bool:
+    return False
+
+
+_TAKE_IN_TIMEOUT_MS = 600_000  # a safety net only: taking in a boundary takes ~0.07 s
+
+
 def _flatten(args: tuple[object, ...]) -> list[z3.BoolRef]:
     if len(args) == 1 and isinstance(args[0], (list, tuple)):
         return list(args[0])
@@ -137,6 +144,7 @@ class _Model:
         self.charging_depots = {system.depot_node[d.id] for d in p.world.depots if d.charges_uavs}
         self.depot_nodes = set(system.depot_node.values())
         self.built = -1
+        self.pace_s = 0.0  # how long the last boundary took to build
         self.sweep: dict[str, list[z3.BoolRef]] = {u: [] for u in self.uavs}
         self.grounds: dict[str, list[list[tuple[z3.BoolRef, bool]]]] = {u: [] for u in self.uavs}
         self.ground: dict[str, list[z3.BoolRef]] = {u: [] for u in self.uavs}
@@ -249,10 +257,25 @@ class _Model:
 
     # -- transitions of a step ----------------------------------------------
 
-    def grow_to(self, horizon: int, deadline: float = math.inf) -> bool:
-        """Build boundaries up to `horizon`; False if the deadline came first."""
+    def grow_to(
+        self,
+        horizon: int,
+        deadline: float = math.inf,
+        stopped: Callable[[], bool] = _never,
+        *,
+        whole: bool = False,
+    ) -> bool:
+        """Build boundaries up to `horizon`; False if the deadline or a stop came first.
+
+        A boundary takes ~0.25 s on arl-corridor (Z3's take-in included); one is started
+        only if, at the pace of the one before, it ends before the deadline. With `whole`
+        the caller has no use for a part of the model: building stops as soon as the
+        last boundary would end after the deadline.
+        """
         while self.built < horizon:
-            if time.monotonic() >= deadline:
+            t0 = time.monotonic()
+            ahead = horizon - self.built if whole else 1
+            if stopped() or t0 + self.pace_s * ahead >= deadline:
                 return False
             k = self.built
             self._add_boundary(k + 1)
@@ -261,7 +284,22 @@ class _Model:
             self._stop_rule(k + 1)
             if k == 0:
                 self._symmetry_at_step_one()
+            self._take_in()
+            self.pace_s = time.monotonic() - t0
         return True
+
+    def _take_in(self) -> None:
+        """Let Z3 take in the constraints just added, with no timeout.
+
+        Z3 takes in new constraints at the next check, and a check whose timeout falls in
+        that phase can leave the solver answering wrongly from then on (z3 5.4.1, QF_FD:
+        later models lack the new boundaries' variables). Asking for a plan that stops at
+        step 0 is answered as soon as the constraints are in (~0.07 s a boundary on
+        arl-corridor; it is otherwise paid by the next check), so no search check is ever
+        interrupted before its search.
+        """
+        self.solver.set("timeout", _TAKE_IN_TIMEOUT_MS)
+        self.solver.check(_not(self.running[0]))
 
     def _add_step(self, k: int) -> None:
         add = self.solver.add
@@ -480,11 +518,31 @@ class _Model:
                     ]
                     add(_implies(_and(d[k - 1], _not(d[k])), _not(_or(prev_fast))))
 
-    def warm_start(self, traj: DiscreteTrajectory, deadline: float = math.inf) -> bool:
-        """Hint Z3's phases with a known trajectory (`Solver.set_initial_value`)."""
-        if not self.grow_to(traj.horizon + 1, deadline):
+    def warm_start(
+        self,
+        traj: DiscreteTrajectory,
+        deadline: float = math.inf,
+        stopped: Callable[[], bool] = _never,
+    ) -> bool:
+        """Hint Z3's phases with a known trajectory (`Solver.set_initial_value`).
+
+        False, and as early as that is clear, if the model cannot be built before the
+        deadline or a stop: no search could follow, so neither building nor hints are
+        worth their time.
+        """
+        if not self.grow_to(traj.horizon + 1, deadline, stopped, whole=True):
             return False
-        hint = self.solver.set_initial_value
+        if time.monotonic() >= deadline or stopped():
+            return False
+        solver, ctx = self.solver.solver, _CTX.ref()
+        true, false = z3.BoolVal(True).as_ast(), z3.BoolVal(False).as_ast()
+
+        def hint(x: z3.ExprRef, value: object) -> None:
+            # Solver.set_initial_value casts each value anew: ~9000 hints on arl-corridor
+            # take 0.16 s through it and 0.03 s through the C API.
+            v = value.as_ast() if isinstance(value, z3.ExprRef) else (true if value else false)
+            z3.Z3_solver_set_initial_value(ctx, solver, x.as_ast(), v)
+
         s = self.sys
         for k in range(self.built + 1):
             kk = min(k, traj.horizon)
@@ -520,10 +578,13 @@ class _Model:
 
     # -- solving ---------------------------------------------------------------
 
-    def check(self, horizon: int, timeout_s: float) -> str:
-        if not self.grow_to(horizon, time.monotonic() + timeout_s):
+    def check(self, horizon: int, timeout_s: float, stopped: Callable[[], bool] = _never) -> str:
+        deadline = time.monotonic() + timeout_s
+        if not self.grow_to(horizon, deadline, stopped):
             return "unknown"
-        self.solver.set("timeout", max(1, int(timeout_s * 1000)))
+        # Growing took part of the time: Z3 gets what is left of it (the new boundaries are
+        # taken in already, so a short timeout only cuts the search).
+        self.solver.set("timeout", max(1, int((deadline - time.monotonic()) * 1000)))
         return str(self.solver.check(_not(self.running[horizon])))
 
     def decode(self) -> DiscreteTrajectory:
@@ -647,9 +708,12 @@ def solve_tdo(
     `SolverTimeout` if the deadline passes before any plan is found.
     """
     k_max = max_horizon or system.problem.settings.max_horizon_steps
+    if warm is not None and (time.monotonic() >= deadline or stopped()):
+        # No time to search: building the model (a step at a time) would only overrun.
+        return TdoResult(trajectory=warm, horizon=warm.horizon, proven_optimal=False)
     model = _Model(system, seed=seed)
     checks: list[TdoCheck] = []
-    if warm is not None and not model.warm_start(warm, deadline):
+    if warm is not None and not model.warm_start(warm, deadline, stopped):
         # Building the model took the whole budget: the warm start is the answer.
         return TdoResult(trajectory=warm, horizon=warm.horizon, proven_optimal=False)
 
@@ -658,7 +722,7 @@ def solve_tdo(
         if left <= 0 or stopped():
             return "unknown"
         t0 = time.monotonic()
-        r = model.check(k, min(left, max(0.5, share * left)))
+        r = model.check(k, min(left, max(0.5, share * left)), stopped)
         checks.append(TdoCheck(k, r, time.monotonic() - t0))
         return r
 

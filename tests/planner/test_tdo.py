@@ -1,5 +1,6 @@
 """TDO: verified plans on arl-corridor and generated scenarios, and distinct failure outcomes."""
 
+import time
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,7 @@ from planner.iterative import iterative_plan, make_solvers
 from planner.problem import PlanningProblem
 from planner.sampling import build_sampled_system
 from planner.solvers import Budget, TdoSolver
-from planner.tdo import solve_tdo
+from planner.tdo import _Model, solve_tdo
 from planner.verify import verify
 from tests.planner.scenarios import small_fleet, unreachable_doc
 from vehicle_models.fleet import load_fleet, parse_fleet
@@ -46,8 +47,6 @@ def test_small_scenarios_verify(seed):
     """On generated maps the TDO plan is verified and Z3's trajectories stay in T_d."""
     problem = PlanningProblem.from_fleet(small_fleet(seed))
     system = build_sampled_system(problem)
-    import time
-
     result = solve_tdo(system, time.monotonic() + 5, warm=None)
     assert transition_errors(result.trajectory) == []
     plan = TdoSolver().solve(problem, Budget.seconds(5)).plan
@@ -56,8 +55,6 @@ def test_small_scenarios_verify(seed):
 
 def test_z3_alone_finds_small_plans():
     """Without a warm start Z3 searches the horizon upward and finds a plan."""
-    import time
-
     problem = PlanningProblem.from_fleet(small_fleet(1, uavs=1))
     system = build_sampled_system(problem)
     result = solve_tdo(system, time.monotonic() + 20)
@@ -91,3 +88,33 @@ def test_chain_records_and_keeps_best(corridor):
     assert [r.name for r in result.records] == ["tdo"]
     assert result.records[0].accepted
     assert result.plan.compute_total_s >= result.records[0].compute_s - 1e-6
+
+
+def _no_model(*_args, **_kwargs):
+    raise AssertionError("a TDO model was built")
+
+
+@pytest.mark.parametrize("why", ["expired", "stopped"])
+def test_no_time_left_builds_no_model(corridor, monkeypatch, why):
+    """With the deadline past or a stop set, TDO returns its warm start and builds no model."""
+    system = build_sampled_system(corridor)
+    warm = construct_discrete(system)
+    monkeypatch.setattr("planner.tdo._Model.__init__", _no_model)
+    deadline = 0.0 if why == "expired" else time.monotonic() + 60
+    result = solve_tdo(system, deadline, warm=warm, stopped=lambda: why == "stopped")
+    assert result.trajectory is warm and result.checks == ()
+
+
+def test_a_stop_ends_the_model_build_at_the_next_boundary(corridor):
+    """A stop set while the model grows ends the build before the next boundary."""
+    model = _Model(build_sampled_system(corridor))
+    assert not model.grow_to(30, stopped=lambda: model.built >= 2)
+    assert model.built == 2
+
+
+def test_a_build_that_cannot_finish_in_time_stops_at_once(corridor):
+    """Building a whole model whose last boundary would come after the deadline stops early."""
+    model = _Model(build_sampled_system(corridor))
+    # 200 boundaries in 1 s would need 5 ms each (they take ~0.25 s on arl-corridor).
+    assert not model.grow_to(200, time.monotonic() + 1.0, whole=True)
+    assert model.built <= 2
