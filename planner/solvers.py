@@ -14,7 +14,7 @@ from typing import Protocol
 
 from planner.build import trajectory_to_plan
 from planner.discrete import DiscreteTrajectory
-from planner.errors import InfeasibleError, PlanningError, VerificationFailed
+from planner.errors import InfeasibleError, PlanningError, SolverTimeout, VerificationFailed
 from planner.greedy import construct_candidates
 from planner.plan import Plan
 from planner.problem import PlanningProblem
@@ -43,6 +43,10 @@ class Budget:
     def share(self, fraction: float) -> Budget:
         """The first `fraction` of what is left, with the same stop signal."""
         return Budget(time.monotonic() + fraction * self.remaining(), self.stop)
+
+    def first(self, seconds: float) -> Budget:
+        """The first `seconds` of what is left (at most all of it), with the same stop signal."""
+        return Budget(min(self.deadline, time.monotonic() + max(0.0, seconds)), self.stop)
 
     def stopped(self) -> bool:
         return self.stop is not None and self.stop.is_set()
@@ -87,7 +91,14 @@ def verified(plan: Plan, problem: PlanningProblem) -> VerificationReport:
 
 @dataclass
 class TdoSolver:
-    """Team-level discrete optimisation: Z3 on S_d, warm-started by a constructive plan."""
+    """Team-level discrete optimisation: Z3 on S_d, warm-started by a constructive plan.
+
+    Only Z3's search can stop at any moment. Before it, the sampled system and the
+    constructive start (~1.3 s on arl-corridor) must be built; after it, TDO's plan is
+    checked. The search therefore ends early by about what checking the warm start's plan
+    took, and once the budget has ended TDO starts no more work that an incumbent makes
+    unnecessary.
+    """
 
     name: str = "tdo"
     seed: int = 0
@@ -95,19 +106,31 @@ class TdoSolver:
     def solve(
         self, problem: PlanningProblem, budget: Budget, incumbent: Plan | None = None
     ) -> SolverResult:
+        if budget.expired():
+            raise SolverTimeout("TDO was given no time")
         system = build_sampled_system(problem)
+        if budget.stopped() or (budget.expired() and incumbent is not None):
+            raise SolverTimeout("the budget ended while TDO built its sampled system")
         warm: DiscreteTrajectory | None
         try:
             warm = construct_candidates(system)[0]
         except InfeasibleError:
             warm = None
         info: dict[str, object] = {}
-        candidates: list[DiscreteTrajectory] = []
+        t_check = time.monotonic()
+        warm_checked = None if warm is None else _checked(warm, problem, info)
+        headroom = CHECK_HEADROOM * (time.monotonic() - t_check)
+        tdo_checked: tuple[SolverResult | None, str | None] | None = None
         try:
             result = solve_tdo(
-                system, budget.deadline, warm=warm, seed=self.seed, stopped=budget.stopped
+                system,
+                budget.deadline - headroom,
+                warm=warm,
+                seed=self.seed,
+                stopped=budget.stopped,
             )
-            candidates.append(result.trajectory)
+            if result.trajectory is not warm:
+                tdo_checked = _checked(result.trajectory, problem, info)
             info["horizon"] = result.horizon
             info["proven_optimal"] = result.proven_optimal
             info["checks"] = [(c.horizon, c.result, round(c.seconds, 2)) for c in result.checks]
@@ -115,19 +138,32 @@ class TdoSolver:
             if warm is None:
                 raise
         if warm is not None:
-            candidates.append(warm)
             info.setdefault("horizon", warm.horizon)
+        # TDO's own plan first: it wins a tie with the warm start.
         best: SolverResult | None = None
         failures: list[str] = []
-        for traj in candidates:
-            plan = trajectory_to_plan(traj)
-            try:
-                report = verified(plan, problem)
-            except VerificationFailed as exc:
-                failures.append(str(exc))
+        for checked in (tdo_checked, warm_checked):
+            if checked is None:
                 continue
-            if best is None or plan.mission_time_s < best.plan.mission_time_s:
-                best = SolverResult(plan, report, info)
+            res, failure = checked
+            if res is None:
+                failures.append(str(failure))
+            elif best is None or res.objective_s < best.objective_s:
+                best = res
         if best is None:
             raise VerificationFailed("; ".join(failures))
         return best
+
+
+CHECK_HEADROOM = 2.0  # times the warm start's check, kept back from Z3 for checking TDO's plan
+
+
+def _checked(
+    traj: DiscreteTrajectory, problem: PlanningProblem, info: dict[str, object]
+) -> tuple[SolverResult | None, str | None]:
+    """A trajectory's plan with its report, or why it failed the continuous-model check."""
+    plan = trajectory_to_plan(traj)
+    try:
+        return SolverResult(plan, verified(plan, problem), info), None
+    except VerificationFailed as exc:
+        return None, str(exc)

@@ -1,5 +1,6 @@
 """TDO: verified plans on arl-corridor and generated scenarios, and distinct failure outcomes."""
 
+import threading
 import time
 from pathlib import Path
 
@@ -118,3 +119,19 @@ def test_a_build_that_cannot_finish_in_time_stops_at_once(corridor):
     # 200 boundaries in 1 s would need 5 ms each (they take ~0.25 s on arl-corridor).
     assert not model.grow_to(200, time.monotonic() + 1.0, whole=True)
     assert model.built <= 2
+
+
+def test_a_stop_during_the_sampled_system_skips_the_rest(corridor, monkeypatch):
+    """TDO stopped while it builds S_d raises SolverTimeout and starts no constructive plan."""
+    stop = threading.Event()
+    real = build_sampled_system
+
+    def build_then_stop(problem):
+        system = real(problem)
+        stop.set()
+        return system
+
+    monkeypatch.setattr("planner.solvers.build_sampled_system", build_then_stop)
+    monkeypatch.setattr("planner.solvers.construct_candidates", _no_model)
+    with pytest.raises(SolverTimeout):
+        TdoSolver().solve(corridor, Budget.seconds(60, stop))
