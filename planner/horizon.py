@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 
 from planner.errors import PlanningError
 from planner.implementation import Simulation, simulate
-from planner.iterative import iterative_plan
+from planner.iterative import SolverNeeds, iterative_plan
 from planner.plan import Breakpoint, Plan, SolverRecord, VehiclePlan
 from planner.problem import PlanningProblem
 from planner.solvers import Budget, Solver, verified
@@ -139,6 +139,7 @@ def shrinking_horizon(
     offset = 0.0
     visited: set[str] = set()
     all_sites = problem.sites
+    needs = SolverNeeds()  # what each solver took to return, carried from step to step
     for k in range(max_steps):
         left = tuple(s for s in all_sites if s.id not in visited)
         current = current.with_state(current.start, left)
@@ -154,7 +155,9 @@ def shrinking_horizon(
         records_k: tuple[SolverRecord, ...] = ()
         compute = 0.0
         try:
-            result = iterative_plan(current, solvers, Budget.seconds(budget_s), incumbent=shifted)
+            result = iterative_plan(
+                current, solvers, Budget.seconds(budget_s), incumbent=shifted, needs=needs
+            )
             new, records_k, compute = result.plan, result.records, result.compute_s
         except PlanningError:
             if shifted is None:
