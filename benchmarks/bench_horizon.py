@@ -7,9 +7,11 @@ For every seeded perturbation of the start state (UAV and UGV energies, the
 UGV's start moved along the road), the direct approach plans once with TDO
 and flies that plan open loop; each proposed chain runs Algorithm 2 (replan
 every step with Algorithm 1, keep the better of the new plan and the shifted
-incumbent). Every executed plan is verified. Prints a table, saves
-`benchmarks/results/horizon-<scenario>.json` and `.csv`, and plots delta_f per
-step (mean and interquartile range) to `benchmarks/results/horizon-<scenario>.png`.
+incumbent). Every executed plan is verified. Each step's planning should end
+within its budget plus TOLERANCE_S; the table counts the steps that did not.
+Prints a table, saves `benchmarks/results/horizon-<scenario>.json` and `.csv`,
+and plots delta_f per step (mean and interquartile range) to
+`benchmarks/results/horizon-<scenario>.png`.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ from planner.solvers import Budget
 from planner.transition import SystemState
 from planner.verify import verify
 from vehicle_models.fleet import load_fleet
+
+TOLERANCE_S = 0.5  # a step's planning may end this much after its budget
 
 
 def perturbed(problem: PlanningProblem, seed: int) -> PlanningProblem:
@@ -85,6 +89,8 @@ def main() -> None:
                 "mission_min": direct.plan.mission_time_s / 60,
                 "compute_per_step_s": time.monotonic() - t0,
                 "max_step_s": time.monotonic() - t0,
+                "steps_over": int(direct.compute_s > args.budget + TOLERANCE_S),
+                "steps": 1,
                 "verified": verify(direct.plan, fleet, problem.world).ok,
             }
         )
@@ -102,6 +108,8 @@ def main() -> None:
                     "mission_min": res.executed.mission_time_s / 60,
                     "compute_per_step_s": statistics.mean(computes) if computes else wall,
                     "max_step_s": max(computes) if computes else wall,
+                    "steps_over": sum(c > args.budget + TOLERANCE_S for c in computes),
+                    "steps": len(computes),
                     "verified": verify(res.executed, fleet, problem.world).ok,
                 }
             )
@@ -125,6 +133,7 @@ def main() -> None:
         "max",
         "compute/step (s)",
         "max step (s)",
+        f"steps > budget + {TOLERANCE_S:g} s",
         "verified",
     ):
         table.add_column(col)
@@ -137,7 +146,8 @@ def main() -> None:
             f"{min(m):.1f}",
             f"{max(m):.1f}",
             f"{statistics.mean(r['compute_per_step_s'] for r in sel):.1f}",
-            f"{max(r['max_step_s'] for r in sel):.1f}",
+            f"{max(r['max_step_s'] for r in sel):.2f}",
+            f"{sum(r['steps_over'] for r in sel)}/{sum(r['steps'] for r in sel)}",
             f"{sum(r['verified'] for r in sel)}/{len(sel)}",
         )
     Console().print(table)
