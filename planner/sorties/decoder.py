@@ -65,6 +65,7 @@ __all__ = ["Decoder"]
 
 _T_TOL = 1e-6
 _HAVEN_BUCKET_S = 5.0
+HOP_S = 20.0  # a hop from a pad onto a UGV standing next to it: take off, land
 _GROUND_PAD_S = 0.01  # a ground stay is never shorter than its landing and take-off
 
 
@@ -345,18 +346,56 @@ class Decoder:
                 air = UavState(t_off, st.p, e - r.takeoff_energy_j, "air")
                 bps = [(st.t, st.p, ground_mode, st.host if st.where == "depot" else None)]
                 out.append((t_last, bps, air, None))
-            # board a UGV standing here
             for g in ugvs.values():
-                if math.dist(g.pos(st.t), st.p) <= self.dock_radius * 0.5:
-                    ride = self._ride(uid, replace(st, where="ugv", host=g.id), sites, g, ugvs, occ)
-                    if ride is not None:
-                        out.append(ride)
+                board = self._board(uid, st, g, ground_mode, sites, ugvs, occ)
+                if board is not None:
+                    out.append(board)
         elif st.where == "ugv":
             g = ugvs[st.host]  # type: ignore[index]
             ride = self._ride(uid, st, sites, g, ugvs, occ)
             if ride is not None:
                 out.append(ride)
         return out
+
+    def _board(
+        self,
+        uid: str,
+        st: UavState,
+        g: UgvTrack,
+        ground_mode: Mode,
+        sites: Sequence[int],
+        ugvs: dict[str, UgvTrack],
+        occ: dict[str, list[tuple[float, float]]],
+    ) -> Launch | None:
+        """Board UGV g standing next to the UAV, then ride it (see `_ride`).
+
+        Boarding is a short hop, as a ground station flies it (the UAV sits on a
+        depot pad or the ground, not on the UGV): take off, land on the UGV where
+        it is `HOP_S` later, paying take-off, flight and landing.
+        """
+        if math.dist(g.pos(st.t), st.p) > self.dock_radius:
+            return None
+        spec, v, _, reserve = self._uav(uid)
+        r = self.rules
+        t_air = max(st.t, st.charge_from) + r.takeoff_time_s + _GROUND_PAD_S
+        t_on = t_air + HOP_S
+        if self.parked_only and g.moving_until > t_air:
+            return None  # it may land only on a parked UGV
+        q = g.pos(t_on)
+        d = math.dist(st.p, q)
+        if d > v * HOP_S:
+            return None
+        cost = r.takeoff_energy_j + spec.power.power_w(d / HOP_S) * HOP_S + r.landing_energy_j
+        if st.e - cost < reserve:
+            return None
+        on = UavState(t_on, q, st.e - cost, "ugv", g.id, charge_from=t_on + r.landing_time_s)
+        ride = self._ride(uid, on, sites, g, ugvs, occ)
+        if ride is None:
+            return None
+        t_last, bps, air, host = ride
+        host_here = st.host if st.where == "depot" else None
+        hop = [(st.t, st.p, ground_mode, host_here), (t_air, st.p, "move", None)]
+        return (t_last, [*hop, *bps], air, host)
 
     def _ride(
         self,
@@ -472,7 +511,8 @@ class Decoder:
             for t, p, mode, host in lbps:
                 put(bps, (t, p, mode, host, None))
             if ride is not None:
-                docks.append((ride, lbps[0][0], air.t))
+                on = next(b[0] for b in lbps if b[2] == "dock" and b[3] == ride)
+                docks.append((ride, on, air.t))
                 gains[ride] = gains.get(ride, 0.0) + max(0.0, air.e + r.takeoff_energy_j - st.e)
             elif st.where == "depot":
                 docks.append((st.host, st.t, air.t))  # type: ignore[arg-type]
