@@ -106,7 +106,16 @@ async def test_readme_command_flies_the_mission(tmp_path: Path, mosquitto: Mosqu
         "--budget", "3", "--record", str(record), "--mqtt", mosquitto.url, "--quiet",
         cwd=ROOT, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
     )  # fmt: skip
-    out, err = await asyncio.wait_for(proc.communicate(), 420)
+    try:
+        out, err = await asyncio.wait_for(proc.communicate(), 420)
+    finally:
+        if proc.returncode is None:  # timed out: stop the bridge (and with it its mock)
+            proc.terminate()
+            try:
+                await asyncio.wait_for(proc.wait(), 30)
+            except TimeoutError:
+                proc.kill()
+                await proc.wait()
     sub.cancel()
     await asyncio.gather(sub, return_exceptions=True)
     text = out.decode()
