@@ -569,8 +569,6 @@ class Decoder:
                 docks.append((h.id, h.t_land, math.inf))
             else:
                 feasible = False
-        if not bps:
-            bps.append((0.0, st.p, "landed" if st.where == "landed" else "hover", None, None))
         return UavDecoded(uid, bps, end_t, docks, gains, covered, cuts, feasible)
 
     def _landed_state(self, st: UavState, h: Haven) -> UavState:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Iterator
 
 from planner.sorties.model import XY, Haven, UgvTrack, project
 
@@ -22,7 +23,6 @@ def ugv_havens(
     parked_only: bool,
 ) -> list[Haven]:
     """Ways to meet UGV `g` from p at t0: intercept it, or wait for it ahead of it."""
-    landing = landing_j
     out: list[Haven] = []
     if parked_only:
         q = g.ps[-1]
@@ -35,26 +35,35 @@ def ugv_havens(
                 tq,
                 q,
                 arrive,
-                math.dist(p, q) * epm + wait_w * (tq - arrive) + landing,
+                math.dist(p, q) * epm + wait_w * (tq - arrive) + landing_j,
             )
         ]
     ti, qi = intercept(g, p, t0, v)
-    out.append(Haven("ugv", g.id, ti, qi, ti, math.dist(p, qi) * epm + landing))
-    k0 = max(0, bisect.bisect_right(g.ts, t0) - 1)
-    for k in range(k0, len(g.ts)):
-        if k + 1 < len(g.ts):
-            a, b = g.ps[k], g.ps[k + 1]
-            s = project(p, a, b)
-            tq = g.ts[k] + s * (g.ts[k + 1] - g.ts[k])
-            q = (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]))
-        else:
-            q, tq = g.ps[-1], g.ts[-1]
+    out.append(Haven("ugv", g.id, ti, qi, ti, math.dist(p, qi) * epm + landing_j))
+    for q, tq in _ahead(g, p, t0):
         arrive = t0 + math.dist(p, q) / v
         if arrive > tq:
             continue  # the UGV has passed: the intercept covers it
-        cost = math.dist(p, q) * epm + wait_w * (tq - arrive) + landing
+        cost = math.dist(p, q) * epm + wait_w * (tq - arrive) + landing_j
         out.append(Haven("ugv", g.id, tq, q, arrive, cost))
     return out
+
+
+def _ahead(g: UgvTrack, p: XY, t0: float) -> Iterator[tuple[XY, float]]:
+    """Per segment of g's trajectory from t0 on (and its final stop): the point closest
+    to p and when the UGV is there."""
+    ts, ps = g.ts, g.ps
+    n = len(ts)
+    for k in range(max(0, bisect.bisect_right(ts, t0) - 1), n):
+        if k + 1 < n:
+            a, b = ps[k], ps[k + 1]
+            s = project(p, a, b)
+            yield (
+                (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])),
+                ts[k] + s * (ts[k + 1] - ts[k]),
+            )
+        else:
+            yield ps[-1], ts[-1]
 
 
 def intercept(g: UgvTrack, p: XY, t0: float, v: float) -> tuple[float, XY]:
@@ -101,17 +110,7 @@ def ugv_min_cost(
         return math.dist(p, q) * epm + wait_w * max(0.0, g.ts[-1] - arrive)
     best = math.inf
     lower = math.inf  # distance to the UGV's whole future path: no meeting is cheaper
-    k0 = max(0, bisect.bisect_right(g.ts, t0) - 1)
-    ts, ps = g.ts, g.ps
-    n = len(ts)
-    for k in range(k0, n):
-        if k + 1 < n:
-            a, b = ps[k], ps[k + 1]
-            sk = project(p, a, b)
-            tq = ts[k] + sk * (ts[k + 1] - ts[k])
-            q = (a[0] + sk * (b[0] - a[0]), a[1] + sk * (b[1] - a[1]))
-        else:
-            q, tq = ps[-1], ts[-1]
+    for q, tq in _ahead(g, p, t0):
         dist = math.dist(p, q)
         lower = min(lower, dist)
         arrive = t0 + dist / v
