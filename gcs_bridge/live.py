@@ -35,7 +35,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from gcs_bridge.hub import ActivePlan, Hub
 from gcs_bridge.livestate import system_state
@@ -43,7 +43,7 @@ from gcs_bridge.missions import Hold, VehicleMissions, missions_changed, plan_to
 from planner.errors import PlanningError
 from planner.horizon import shift_plan
 from planner.implementation import AIRBORNE_MODES, GROUND_MODES, Simulation, simulate
-from planner.iterative import iterative_plan, make_solvers
+from planner.iterative import SolverNeeds, iterative_plan, make_solvers
 from planner.plan import Plan, SolverRecord
 from planner.problem import PlanningProblem
 from planner.solvers import Budget, verified
@@ -90,6 +90,9 @@ class StepRequest:
     budget_s: float
     incumbent: Plan | None = None
     shift_s: float = 0.0  # the incumbent's plan time at the moment of this request
+    # What each solver needed in the earlier steps: the worker's chain is new every step,
+    # so Algorithm 1's learned needs travel with the request and come back with the result.
+    needs: SolverNeeds | None = None
 
 
 @dataclass(frozen=True)
@@ -99,11 +102,14 @@ class StepResult:
     records: tuple[SolverRecord, ...]
     compute_s: float
     error: str | None = None
+    needs: SolverNeeds | None = None  # updated with this step's runs
 
 
 def plan_step(req: StepRequest) -> StepResult:
     """One step of Algorithm 2, in a worker process: new plan, shifted incumbent, both checked."""
     t0 = time.monotonic()
+    budget = Budget.seconds(req.budget_s)  # the shifted incumbent's check is part of the step
+    needs = req.needs if req.needs is not None else SolverNeeds()
     shifted_s = None
     shifted: Plan | None = None
     if req.incumbent is not None:
@@ -120,11 +126,11 @@ def plan_step(req: StepRequest) -> StepResult:
         # The shifted incumbent seeds the chain, so re-timing and AO can improve it even
         # when the constructive solvers find nothing from a mid-mission state.
         seed = shifted if shifted_s is not None else None
-        result = iterative_plan(req.problem, chain, Budget.seconds(req.budget_s), incumbent=seed)
+        result = iterative_plan(req.problem, chain, budget, incumbent=seed, needs=needs)
         verified(result.plan, req.problem)  # the chain checks; never upload on its word alone
     except PlanningError as exc:
-        return StepResult(None, shifted_s, (), time.monotonic() - t0, str(exc))
-    return StepResult(result.plan, shifted_s, result.records, time.monotonic() - t0)
+        return StepResult(None, shifted_s, (), time.monotonic() - t0, str(exc), needs)
+    return StepResult(result.plan, shifted_s, result.records, time.monotonic() - t0, None, needs)
 
 
 def warm_up() -> bool:
@@ -292,10 +298,14 @@ class LiveLoop:
         self.step_s = step_s
         self.version = 0
         self.last: StepResult | None = None
+        self.needs = SolverNeeds()  # Algorithm 1's learned solver needs, from step to step
 
     async def _solve(self, req: StepRequest) -> StepResult:
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self.pool, plan_step, req)
+        res = await loop.run_in_executor(self.pool, plan_step, replace(req, needs=self.needs))
+        if res.needs is not None:
+            self.needs = res.needs
+        return res
 
     def _problem_now(self) -> PlanningProblem:
         state = system_state(self.hub.fleet, self.hub.latest, self.hub.placements())

@@ -1,0 +1,55 @@
+"""The live loop's planning step carries Algorithm 1's learned solver needs from step to step."""
+
+from __future__ import annotations
+
+import asyncio
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gcs_bridge.live import LiveLoop, StepRequest, plan_step
+from planner.iterative import SolverNeeds
+from planner.plan import Plan
+from planner.problem import PlanningProblem
+from vehicle_models.fleet import parse_fleet
+
+DATA = Path(__file__).parents[1] / "planner" / "data"
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    fleet = parse_fleet(yaml.safe_load((DATA / "tiny.yaml").read_text()), "tiny.yaml")
+    return PlanningProblem.from_fleet(fleet), Plan.loads((DATA / "tiny-plan.json").read_text())
+
+
+def test_a_need_sent_with_the_request_skips_the_solver(tiny):
+    """With the shifted incumbent held, a solver known to need more than the step is not run."""
+    problem, plan = tiny
+    needs = SolverNeeds(seconds={"greedy": (100.0, 1.0)})
+    req = StepRequest(problem, ("greedy",), 2.0, plan, 0.0, needs)
+    res = plan_step(req)
+    assert res.error is None and res.plan is not None
+    assert [(r.name, r.objective_s) for r in res.records] == [("greedy", None)]
+    assert res.plan.mission_time_s == pytest.approx(res.shifted_s)
+    assert res.needs is not None and res.needs.need_s("greedy") == pytest.approx(100.0)
+
+
+def test_the_loop_sends_its_needs_and_keeps_what_the_worker_learned(tiny):
+    problem, _ = tiny
+    loop = LiveLoop(
+        None,  # type: ignore[arg-type]  # _solve touches only the pool and the needs
+        problem,
+        ThreadPoolExecutor(1),
+        solvers=("greedy",),
+        first_budget_s=5.0,
+        step_budget_s=5.0,
+        step_s=300.0,
+    )
+    loop.needs = SolverNeeds(seconds={"greedy": (100.0, 1.0)})
+    # No plan is held, so greedy runs whatever it needs, returns in far less and says so.
+    res = asyncio.run(loop._solve(StepRequest(problem, ("greedy",), 5.0)))
+    assert res.plan is not None
+    assert loop.needs is res.needs
+    assert loop.needs.need_s("greedy") < 10.0
