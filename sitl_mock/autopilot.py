@@ -195,6 +195,8 @@ class Autopilot:
     def disarm(self) -> None:
         self.armed = False
         self._pause_mission()
+        if self.vehicle.on_ground:
+            self.world.hold(self.vehicle_id)  # motors stop: no take-off still in its window
         self.say("Disarming motors")
 
     # Commands shared by both types ---------------------------------------------------

@@ -121,6 +121,10 @@ class SimVehicle:
     empty: bool = False
     pads: int = 0
     leg_speed_mps: float = 0.0
+    # The ground rules' windows (FleetConfig.rules; planner/implementation.py models them
+    # as the first and last seconds of a ground segment, in which nothing charges):
+    charge_from_s: float = 0.0  # no charge before this time: the landing window
+    takeoff_at_s: float | None = None  # a take-off waiting out its window on the pad
 
     @property
     def is_uav(self) -> bool:
@@ -229,20 +233,37 @@ class World:
         v.guidance = Guidance(x, y, z, min(speed_mps, v.max_speed_mps))
 
     def hold(self, vehicle_id: str) -> None:
+        """Stop where it is; on the ground this also cancels a take-off still in its window."""
         v = self.vehicles[vehicle_id]
         if v.stranded:
             return
-        v.guidance = None if v.on_ground else Guidance(v.x, v.y, v.z, 0.0)
+        if v.on_ground:
+            v.guidance = None
+            v.takeoff_at_s = None
+        else:
+            v.guidance = Guidance(v.x, v.y, v.z, 0.0)
 
     def takeoff(self, vehicle_id: str, altitude_m: float) -> None:
-        """Leave the ground (or the UGV's deck) and climb vertically to `altitude_m`."""
+        """Leave the ground (or the UGV's deck) and climb vertically to `altitude_m`.
+
+        Under ground rules with a take-off time the UAV first spends `takeoff_time_s`
+        on its pad, holding it and not charging (the spool-up), then lifts off.
+        """
         v = self.vehicles[vehicle_id]
-        if not v.is_uav or v.empty or not v.on_ground:
+        if not v.is_uav or v.empty or not v.on_ground or v.takeoff_at_s is not None:
             return
-        self._leave_site(v)
-        v.energy_j = max(0.0, v.energy_j - self.config.rules.takeoff_energy_j)
-        v.landed_state = LandedState.TAKEOFF
+        rules = self.config.rules
+        v.energy_j = max(0.0, v.energy_j - rules.takeoff_energy_j)
         v.guidance = Guidance(v.x, v.y, max(altitude_m, 0.5), 0.0)
+        if rules.takeoff_time_s > 0.0:
+            v.takeoff_at_s = self.t + rules.takeoff_time_s
+            return
+        self._lift(v)
+
+    def _lift(self, v: SimVehicle) -> None:
+        v.takeoff_at_s = None
+        self._leave_site(v)
+        v.landed_state = LandedState.TAKEOFF
         self._emit(v, EventKind.TOOK_OFF, "Takeoff")
 
     def land(
@@ -254,7 +275,10 @@ class World:
     ) -> None:
         """Fly to (x, y) at the current altitude, then descend and touch down."""
         v = self.vehicles[vehicle_id]
-        if not v.is_uav or v.on_ground:
+        if not v.is_uav:
+            return
+        if v.on_ground:
+            self.hold(vehicle_id)  # a take-off still on its pad is called off
             return
         speed = speed_mps if speed_mps is not None else v.max_speed_mps
         tx = v.x if x is None else x
@@ -336,6 +360,8 @@ class World:
             self._emit(v, EventKind.UGV_EMPTY, "Battery empty: vehicle stopped")
 
     def _step_uav(self, v: SimVehicle, dt: float) -> None:
+        if v.on_ground and v.takeoff_at_s is not None and self.t >= v.takeoff_at_s - 1e-9:
+            self._lift(v)
         if v.on_ground:
             v.vx = v.vy = v.vz = 0.0
             self._follow_carrier(v)
@@ -360,7 +386,7 @@ class World:
         if v.landed_state == LandedState.TAKEOFF and v.z >= g.z - 1e-6:
             v.landed_state = LandedState.IN_AIR
         if g.land and v.z <= 0.0:
-            self._touch_down(v)
+            self._touch_down(v, self.t + dt)
         elif v.energy_j <= 0.0 and not v.empty:
             v.empty = v.stranded = True
             self.land(v.id)
@@ -371,12 +397,14 @@ class World:
         v.energy_j -= spent
         v.consumed_c += spent / v.battery.voltage(v.soc)
 
-    def _touch_down(self, v: SimVehicle) -> None:
+    def _touch_down(self, v: SimVehicle, t: float) -> None:
         v.z = 0.0
         v.vx = v.vy = v.vz = 0.0
         v.guidance = None
         v.landed_state = LandedState.ON_GROUND
-        v.energy_j = max(0.0, v.energy_j - self.config.rules.landing_energy_j)
+        rules = self.config.rules
+        v.energy_j = max(0.0, v.energy_j - rules.landing_energy_j)
+        v.charge_from_s = t + rules.landing_time_s
         self._emit(v, EventKind.LANDED, "Landed")
         self._settle(v)
 
@@ -425,9 +453,13 @@ class World:
     def _charge_uav(self, v: SimVehicle, dt: float) -> None:
         was_charging = v.charging
         v.charge_power_w = 0.0
-        if v.site is None or not v.on_ground or v.stranded:
+        if v.site is None or not v.on_ground or v.stranded or v.takeoff_at_s is not None:
             return
         if not self._sites[v.site].holds_pad(v.id):
+            return
+        # The landing window charges nothing; a step it ends in charges for the rest.
+        span = min(dt, self.t + dt - v.charge_from_s)
+        if span <= 0.0:
             return
         curve = self._charge[v.id]
         carrier = self.vehicles[v.docked_on] if v.docked_on else None
@@ -437,7 +469,7 @@ class World:
             if carrier.empty or (limit is not None and carrier.ground_speed_mps > limit):
                 return
         # Eq. (aircharge), integrated exactly over the step.
-        gain = min(v.battery_j, curve.energy_after(v.energy_j, dt)) - v.energy_j
+        gain = min(v.battery_j, curve.energy_after(v.energy_j, span)) - v.energy_j
         if carrier is not None:
             # Eq. (22): the docked UAV's gain is paid by the UGV, times the efficiency factor.
             eff = rules.ugv_charge_efficiency

@@ -243,3 +243,56 @@ def test_leg_energy_does_not_depend_on_step_sizes(steps: list[float]) -> None:
     t_move = min(total, 2000.0 / 12.0)
     expected = PE_A.power_w(12.0) * t_move + PE_A.hover_w() * (total - t_move)
     assert v.battery_j - v.energy_j == pytest.approx(expected, rel=1e-9)
+
+
+WINDOWS = {"landing_time_s": 30, "landing_energy_j": 7200, "takeoff_time_s": 6,
+           "takeoff_energy_j": 4000}  # fmt: skip  # arl-strict's
+
+
+def test_a_landing_window_charges_nothing_then_the_curve_resumes() -> None:
+    """Touch-down costs landing_energy_j; the next landing_time_s charge nothing (the model's
+    ground segment starts with that window, planner/implementation.py), then Eq. (aircharge)."""
+    world = World(fleet_config(vehicles=[uav("uav1", initial_energy_j=150000)], rules=WINDOWS))
+    v = world.vehicles["uav1"]
+    airborne(world, "uav1", 10.0)
+    e_air = v.energy_j
+    world.land("uav1", 1000.0, 1000.0)
+    run_until(world, lambda: v.on_ground, dt=0.5)
+    t_down, e_down = world.t, v.energy_j
+    assert e_down < e_air - 7200 and v.site == "depot:D"
+    while world.t < t_down + 30.0 - 1e-9:
+        world.step(0.5)
+        assert v.energy_j == e_down and not v.charging
+    while world.t < t_down + 90.0 - 1e-9:
+        world.step(0.5)
+    assert v.charging
+    assert v.energy_j == pytest.approx(ChargeCurve().energy_after(e_down, 60.0))
+
+
+def test_a_takeoff_waits_out_its_window_on_the_pad_without_charging() -> None:
+    world = World(fleet_config(vehicles=[uav("uav1", initial_energy_j=150000)], rules=WINDOWS))
+    v = world.vehicles["uav1"]
+    world.step(10.0)
+    assert v.charging
+    e0 = v.energy_j
+    world.takeoff("uav1", 20.0)
+    assert v.energy_j == e0 - 4000
+    while world.t < 10.0 + 6.0 - 1e-9:
+        assert v.on_ground and v.z == 0.0 and world.pad_holders("depot:D") == ["uav1"]
+        world.step(0.5)
+        assert v.energy_j == e0 - 4000 and not v.charging
+    world.step(0.5)
+    assert v.landed_state == LandedState.TAKEOFF and v.z > 0.0
+    assert world.pad_holders("depot:D") == []
+
+
+@pytest.mark.parametrize("cancel", ["hold", "land"])
+def test_a_takeoff_called_off_in_its_window_stays_and_charges_again(cancel: str) -> None:
+    world = World(fleet_config(vehicles=[uav("uav1", initial_energy_j=150000)], rules=WINDOWS))
+    v = world.vehicles["uav1"]
+    world.takeoff("uav1", 20.0)
+    world.step(2.0)
+    getattr(world, cancel)("uav1")
+    world.step(20.0)
+    assert v.on_ground and v.z == 0.0 and v.takeoff_at_s is None
+    assert v.charging
