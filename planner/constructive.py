@@ -2,8 +2,14 @@
 
 Every start of `planner.greedy` gives a trajectory of S_d; each becomes an
 implementation (`planner.build`), is re-timed (`planner.retime`) and checked;
-the best verified plan wins. It needs no incumbent and takes about a second on
-`arl-corridor`, so it can open a chain or close one.
+the best verified plan wins. It needs no incumbent and takes about a second and
+a half on `arl-corridor`, so it can open a chain or close one.
+
+Without an incumbent it runs until it has a plan, whatever its budget: it is
+what a chain falls back on. Handed one, it stops at its deadline between its
+pieces of work (the sampled system, ~0.5 s; each start, ~0.3 s; each plan's
+re-timing and check, ~0.1 s) and reports the timeout, so a chain that holds a
+plan is not held up by it.
 """
 
 from __future__ import annotations
@@ -11,8 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from planner.build import trajectory_to_plan
-from planner.errors import InfeasibleError, PlanningError, VerificationFailed
-from planner.greedy import construct_candidates
+from planner.errors import InfeasibleError, PlanningError, SolverTimeout, VerificationFailed
+from planner.greedy import iter_candidates
 from planner.plan import Plan
 from planner.problem import PlanningProblem
 from planner.retime import retime
@@ -29,12 +35,16 @@ class ConstructiveSolver:
     def solve(
         self, problem: PlanningProblem, budget: Budget, incumbent: Plan | None = None
     ) -> SolverResult:
-        system = build_sampled_system(problem)
         best: SolverResult | None = None
+
+        def over() -> bool:
+            return budget.expired() and (best is not None or incumbent is not None)
+
+        system = build_sampled_system(problem)
         failures: list[str] = []
-        for traj in construct_candidates(system):
-            if budget.expired() and best is not None:
-                break
+        tried = 0
+        for traj in iter_candidates(system) if not over() else ():
+            tried += 1
             plan = trajectory_to_plan(traj)
             try:
                 plan = retime(plan, problem)
@@ -44,9 +54,13 @@ class ConstructiveSolver:
                 report = verified(plan, problem)
             except VerificationFailed as exc:
                 failures.append(str(exc))
-                continue
-            if best is None or plan.mission_time_s < best.plan.mission_time_s:
-                best = SolverResult(plan, report, {"horizon": traj.horizon})
+            else:
+                if best is None or plan.mission_time_s < best.plan.mission_time_s:
+                    best = SolverResult(plan, report, {"horizon": traj.horizon})
+            if over():
+                break
         if best is None:
-            raise InfeasibleError("; ".join(failures) or "no constructive plan")
+            if over():
+                raise SolverTimeout(f"no constructive plan within the budget ({tried} tried)")
+            raise InfeasibleError("; ".join(failures) or "no constructive start found a plan")
         return best

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 from planner.discrete import (
@@ -35,6 +35,7 @@ __all__ = [
     "construct_candidates",
     "construct_discrete",
     "construct_pass",
+    "iter_candidates",
 ]
 
 
@@ -128,8 +129,21 @@ def construct_candidates(
     system: SampledSystem, starts: tuple[GreedyParams, ...] = DEFAULT_STARTS
 ) -> list[DiscreteTrajectory]:
     """Every multi-start's best pass (duplicates removed), shortest horizon first."""
+    out = list(iter_candidates(system, starts))
+    if not out:
+        raise InfeasibleError("no constructive start found a plan")
+    return sorted(out, key=lambda t: t.horizon)
+
+
+def iter_candidates(
+    system: SampledSystem, starts: tuple[GreedyParams, ...] = DEFAULT_STARTS
+) -> Iterator[DiscreteTrajectory]:
+    """Each multi-start's best pass in the order of `starts`, duplicates and dead ends skipped.
+
+    Lazy, so a caller with a deadline can stop between starts (each takes ~0.3 s on
+    arl-corridor).
+    """
     seen: set[tuple[object, ...]] = set()
-    out: list[DiscreteTrajectory] = []
     for params in starts:
         try:
             traj = construct_discrete(system, params)
@@ -138,10 +152,7 @@ def construct_candidates(
         key = tuple(st.node for steps in traj.uav.values() for st in steps)
         if key not in seen:
             seen.add(key)
-            out.append(traj)
-    if not out:
-        raise InfeasibleError("no constructive start found a plan")
-    return sorted(out, key=lambda t: t.horizon)
+            yield traj
 
 
 def construct_discrete(

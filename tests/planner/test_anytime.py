@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from planner.constructive import ConstructiveSolver
+from planner.errors import SolverTimeout
 from planner.iterative import SolverNeeds, iterative_plan, make_solvers
 from planner.plan import Plan
 from planner.problem import PlanningProblem
@@ -185,3 +187,18 @@ def test_short_runs_are_pooled_into_the_slowdown():
     assert needs.need_s("greedy") == pytest.approx(3.0)
     needs.observe("retime", given_s=1.0, wall_s=0.03, cpu_s=0.03)  # 0.21 s at full speed
     assert needs.slowdown == 1.0 and needs.need_s("greedy") == pytest.approx(1.5)
+
+
+def test_the_constructive_solver_stops_on_its_budget_only_when_a_plan_is_held(corridor):
+    """Without an incumbent it is the fallback and finishes; with one it reports the timeout."""
+    solver = ConstructiveSolver()
+    fallback = solver.solve(corridor, Budget.seconds(0.0))
+    assert fallback.report.ok
+    t0 = time.process_time()
+    with pytest.raises(SolverTimeout):
+        solver.solve(corridor, Budget.seconds(0.0), incumbent=fallback.plan)
+    spent = time.process_time() - t0
+    t0 = time.process_time()
+    solver.solve(corridor, Budget.seconds(60.0), incumbent=fallback.plan)
+    full = time.process_time() - t0
+    assert spent < 0.6 * full  # the sampled system alone, not the starts (CPU time: no load)
