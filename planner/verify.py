@@ -356,7 +356,7 @@ def _check_single_pad(ctx: _Context) -> Iterator[Violation]:
             for lo2, _, vid2 in windows[i + 1 :]:
                 # A UAV's own overlapping windows are a too-short ground segment instead.
                 if lo2 < hi and lo < hi and vid2 != vid:
-                    msg = f"landing/take-off on {host} overlaps {vid2}'s"
+                    msg = f"landing/take-off on {host} overlaps {vid}'s"
                     yield Violation(ViolationKind.LANDING, vid2, lo2, msg)
 
 
