@@ -106,6 +106,19 @@ class Hub:
         self._wake = asyncio.Event()
         self._last_sample: dict[str, tuple[float, str, str | None]] = {}
         self._last_battery: dict[str, object] = {}
+        self._closing: set[str] = set()  # vehicles whose next battery report closes the record
+
+    async def final_samples(self, timeout_s: float) -> None:
+        """One more record sample of every linked vehicle, paired with a battery report sent
+        after now: the executed record then reaches the telemetry that ended the mission (the
+        last site can be reached between two 1-Hz samples). Gives up after `timeout_s`
+        vehicle seconds."""
+        self._closing = {v.id for v in self.fleet.vehicles if v.id not in self.lost}
+        try:
+            await self.until(lambda: not self._closing, timeout_s)
+        except TimeoutError:
+            log.warning("no closing sample from %s", ", ".join(sorted(self._closing)))
+        self._closing = set()
 
     # Waiting -------------------------------------------------------------------
 
@@ -180,9 +193,11 @@ class Hub:
         last = self._last_sample.get(vid)
         energy = tel.battery.energy_j
         due = last is None or t - last[0] >= SAMPLE_EVERY_S or (hint, host) != last[1:]
+        due = due or vid in self._closing
         if fresh and due and energy is not None:
             self.recorder.add(vid, t, x, y, energy, hint, host)  # type: ignore[arg-type]
             self._last_sample[vid] = (t, hint, host)
+            self._closing.discard(vid)
         if due:
             self.publisher.telemetry(vid, self.telemetry_json(vid, t, tel, place))
 

@@ -33,7 +33,7 @@ import asyncio
 import logging
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, replace
 
@@ -288,8 +288,10 @@ class LiveLoop:
         first_budget_s: float,
         step_budget_s: float,
         step_s: float,
+        on_adopt: Callable[[int, float, Plan], None] | None = None,
     ) -> None:
         self.hub = hub
+        self.on_adopt = on_adopt  # (version, mission time it starts at, plan): the records
         self.problem = problem
         self.pool = pool
         self.solvers = tuple(solvers)
@@ -345,6 +347,8 @@ class LiveLoop:
     ) -> None:
         self.version += 1
         self.hub.counters.adopted += 1
+        if self.on_adopt is not None:
+            self.on_adopt(self.version, t0, plan)
         self.hub.publisher.plan(plan.dumps())
         for vid in changed:
             self.hub.publisher.mission(vid, missions[vid].to_json())

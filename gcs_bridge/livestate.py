@@ -94,7 +94,7 @@ def place_of(
     """A UAV's placement from its telemetry and the UGVs' positions, by proximity.
 
     On the ground its host is what the mock's world (and a deck) seats it on: the
-    nearest depot that charges UAVs or UGV within the dock radius, and no UGV that
+    nearest depot (charging or not) or UGV within the dock radius, and no UGV that
     drives faster than the rules' docking speed limit. Hosts within `TIE_M` of the
     nearest are a tie (telemetry rounds positions to 1 cm, GPS is noisier): `prefer`
     (the pad the bridge landed it on) wins a tie, then a depot, so a UAV standing on a
@@ -109,7 +109,7 @@ def place_of(
     near: list[tuple[float, int, str, str]] = []  # (distance, depot first on a tie, id, kind)
     for d in fleet.depots:
         dist = math.dist(here, (d.x, d.y))
-        if d.charges_uavs and dist <= rules.dock_radius_m:
+        if dist <= rules.dock_radius_m:  # a depot that does not charge still has pads
             near.append((dist, 0, d.id, "depot"))
     for ugv in fleet.ugvs:
         u = latest.get(ugv.id)

@@ -7,6 +7,8 @@ Layout (every file written atomically, so a reader never sees half a file)::
       executed.png             its map and energy plot
       summary.json             RunSummary
       missions/<vehicle>-<n>.waypoints   every uploaded mission, QGC WPL 110, n = 1, 2, ...
+      plans/<v>-at-<t>s.json   every adopted plan (uavugv-plan/1), v its version; its
+                               times count from mission time t, when it was adopted
       <vehicle>.tlog           MAVLink telemetry logs, written by the MAVLink layer
 """
 
@@ -141,6 +143,14 @@ class RecordsDir:
         n = self._counts.get(vehicle_id, 0)
         paths = (self.missions_dir / f"{vehicle_id}-{k}.waypoints" for k in range(1, n + 1))
         return [p for p in paths if p.exists()]
+
+    def write_plan(self, version: int, t0_s: float, plan: Plan) -> Path:
+        """Save an adopted plan as `plans/<version>-at-<t0>s.json`."""
+        folder = self.path / "plans"
+        folder.mkdir(exist_ok=True)
+        path = folder / f"{version}-at-{round(t0_s)}s.json"
+        _write_atomic(path, plan.dumps())
+        return path
 
     def write_executed(self, plan: Plan) -> Path:
         plan.save(self.executed_path)

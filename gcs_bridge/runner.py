@@ -43,6 +43,7 @@ from gcs_bridge.ugv_execution import UgvExecutor
 from gcs_bridge.view import LiveView
 from planner.errors import PlanningError
 from planner.implementation import simulate
+from planner.plan import Plan
 from planner.problem import PlanningProblem
 from planner.verify import verify
 from planner.world import World
@@ -66,6 +67,7 @@ DEFAULT_MOCK_SPEEDUP = 20.0  # the built-in mock, when the fleet file does not s
 LINK_LOST_LIMIT_S = 900.0  # mission seconds a link may stay lost before the run gives up
 FIRST_TELEMETRY_S = 30.0  # wall seconds to hear every vehicle's position, clock and battery
 STEP_BUDGET_SHARE = 0.3  # of a step's wall time, at most, for a replan's compute budget
+CLOSING_SAMPLE_S = 5.0  # vehicle seconds to wait for the closing record sample of each vehicle
 
 
 @dataclass(frozen=True)
@@ -236,6 +238,7 @@ class _Run:
             first_budget_s=budget,
             step_budget_s=max(0.5, min(budget, STEP_BUDGET_SHARE * step_wall)),
             step_s=settings.step_s,
+            on_adopt=self._record_plan,
         )
 
     def _feeds(self, hub: Hub, vehicles: Mapping[str, Vehicle]) -> list[Any]:
@@ -291,6 +294,7 @@ class _Run:
             await asyncio.gather(*waiting, return_exceptions=True)
         if done in finished and not done.cancelled():
             t = hub.now()
+            await hub.final_samples(CLOSING_SAMPLE_S)
             hub.event("done", mission_time_s=round(t, 1))
             return EXIT_OK, f"mission complete in {t / 60:.1f} min of mission time"
         await self._make_safe(hub, vehicles)
@@ -337,6 +341,12 @@ class _Run:
         lat = tel.lat if tel is not None and tel.lat is not None else self.fleet.origin.lat
         lon = tel.lon if tel is not None and tel.lon is not None else self.fleet.origin.lon
         self.records.write_mission(vid, items, (lat, lon, self.fleet.origin.alt))
+
+    def _record_plan(self, version: int, t0_s: float, plan: Plan) -> None:
+        try:
+            self.records.write_plan(version, t0_s, plan)
+        except OSError as exc:  # a full disk must not stop the flight
+            log.warning("could not save plan v%d: %s", version, exc)
 
     def _write_records(self, hub: Hub, reason: str, code: int) -> dict[str, Any] | None:
         if not any(hub.recorder.samples(v.id) for v in self.fleet.vehicles):

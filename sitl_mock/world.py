@@ -182,9 +182,13 @@ class World:
         self._ugv_power: dict[str, UgvPowerCurve] = {}
         self._sites: dict[str, _Site] = {}
         self._events: list[WorldEvent] = []
+        # Every depot has pads to land on (a plan may end a UAV on one, docked); only those
+        # with charges_uavs charge.
+        self._no_charge: set[str] = set()
         for depot in config.depots:
-            if depot.charges_uavs:
-                self._sites[f"depot:{depot.id}"] = _Site(f"depot:{depot.id}", depot.uav_pads)
+            self._sites[f"depot:{depot.id}"] = _Site(f"depot:{depot.id}", depot.uav_pads)
+            if not depot.charges_uavs:
+                self._no_charge.add(f"depot:{depot.id}")
         for v in config.vehicles:
             self._add(v)
         for v in config.uavs:
@@ -454,6 +458,8 @@ class World:
         was_charging = v.charging
         v.charge_power_w = 0.0
         if v.site is None or not v.on_ground or v.stranded or v.takeoff_at_s is not None:
+            return
+        if v.site in self._no_charge:
             return
         if not self._sites[v.site].holds_pad(v.id):
             return

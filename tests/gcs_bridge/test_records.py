@@ -102,3 +102,12 @@ def test_finish_writes_executed_summary_and_plot(tmp_path: Path, tiny: FleetConf
     png = records.plot_path.read_bytes()
     assert png.startswith(PNG_SIGNATURE) and len(png) > 10_000
     assert not list(tmp_path.glob(".*")), "no temporary files are left behind"
+
+
+def test_adopted_plans_are_saved_by_version_and_start(tmp_path: Path) -> None:
+    plan = Plan.loads((DATA / "tiny-plan.json").read_text())
+    records = RecordsDir(tmp_path)
+    first = records.write_plan(1, 0.0, plan)
+    second = records.write_plan(2, 1799.6, plan)
+    assert [first.name, second.name] == ["1-at-0s.json", "2-at-1800s.json"]
+    assert Plan.loads(second.read_text()) == plan

@@ -176,19 +176,22 @@ SEATING = [
 ]
 
 
-@pytest.mark.parametrize("rules", ["paper", "strict"])
+@pytest.mark.parametrize("rules", ["paper", "strict", "no depot charges"])
 @pytest.mark.parametrize(("ugv_xy", "ugv_v", "spot"), SEATING)
 def test_placement_agrees_with_where_the_mock_seats_a_landing_uav(
     mavlink_fleet: FleetConfig, rules: str, ugv_xy, ugv_v: float, spot
 ):
     """place_of decides the host the mock's world gives a UAV at touch-down (nearest, depot on a
-    tie, no UGV faster than the docking speed limit)."""
+    tie, no UGV faster than the docking speed limit; a depot that does not charge has pads)."""
     from sitl_mock import World
 
     fleet = mavlink_fleet
     if rules == "strict":
         strict = fleet.rules.model_copy(update={"ugv_max_speed_docking_mps": 1.0})
         fleet = fleet.model_copy(update={"rules": strict})
+    if rules == "no depot charges":
+        depots = [d.model_copy(update={"charges_uavs": False}) for d in fleet.depots]
+        fleet = fleet.model_copy(update={"depots": depots})
     world = World(fleet)
     uav, ugv = world.vehicles["uav1"], world.vehicles["ugv1"]
     world.takeoff("uav1", 5.0)
@@ -329,3 +332,40 @@ def test_an_incumbent_flying_a_uav_from_a_ugv_it_never_boarded_is_stale(
     hub.hosts["uav2"] = "ugv1"  # had it boarded, the late take-off is the gates' business
     hub.latest["uav2"] = tel("uav2", *p)
     assert stale_hosts(hub, plan, 350.0) is None
+
+
+def test_the_record_closes_with_a_sample_after_the_mission_ends(mavlink_fleet: FleetConfig):
+    """Samples are taken at most every 0.5 s; at the end each vehicle gives one more, from a
+    battery report sent after the end, however soon it comes (the last site can be reached
+    between two samples)."""
+    import asyncio
+
+    from gcs_bridge.hub import Hub
+    from gcs_bridge.mqtt import NullPublisher
+    from planner.world import World
+    from vehicle_models.geo import LocalFrame
+
+    frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
+    vids = [v.id for v in mavlink_fleet.vehicles]
+
+    def report(t: float, energy: float) -> dict[str, Telemetry]:
+        battery = BatteryState(energy_j=energy)
+        return {v: replace(tel(v, 1000.0 + t, 13400.0, t=t), battery=battery) for v in vids}
+
+    async def run() -> Hub:
+        hub = Hub(mavlink_fleet, World.from_fleet(mavlink_fleet), frame, 1.0, NullPublisher())
+        hub.latest = report(0.0, 1000.0)
+        hub.clock.start(hub.latest)
+        for t, e in ((10.0, 900.0), (10.2, 899.0)):
+            for v, snap in report(t, e).items():
+                hub.update(v, snap)
+        closing = asyncio.create_task(hub.final_samples(5.0))
+        await asyncio.sleep(0)
+        for v, snap in report(10.3, 898.0).items():
+            hub.update(v, snap)
+        await asyncio.wait_for(closing, 2.0)
+        return hub
+
+    hub = asyncio.run(run())
+    for v in vids:
+        assert [s.t for s in hub.recorder.samples(v)][-2:] == [10.0, 10.3]

@@ -104,6 +104,7 @@ def test_depot_without_charging_does_not_charge() -> None:
     world = World(cfg)
     world.step(100.0)
     assert world.vehicles["uav1"].energy_j == 100000
+    assert world.pad_holders("depot:D") == ["uav1"]  # it still stands on one of its pads
 
 
 def test_depot_pads_are_first_come_first_served() -> None:
