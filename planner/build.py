@@ -12,6 +12,14 @@ Every step of gamma_d seconds becomes continuous segments:
 - the mission ends when the last vehicle finishes its last move (plus a
   landing when the scenario charges time for one).
 
+A take-off's window (ground rules) is the end of the ground step before the
+flight; a UAV on the ground at the start that flies in step 0 has no such
+step, so it first stands its take-off window on its pad (one UAV after
+another on the same host when the rules allow one pad operation at a time)
+and the flight takes the rest of the step. The discrete model does not charge
+that take-off (its time nor its energy): the belief after it is lowered by the
+take-off energy and the continuous-model check decides.
+
 The energies at step boundaries are the discrete levels, recorded as the
 planner's beliefs (`energy_j`), which the verifier checks against the
 continuous model.
@@ -134,7 +142,18 @@ def _uav_timeline(traj: DiscreteTrajectory, uid: str) -> list[Breakpoint]:
                 if sw is None:
                     raise ValueError(f"{uid} step {k}: not a sweep of the sampled system")
                 path = [here, *sw.path[1:-1], nxt]
-            out += _flight(path, t0, step, spec, p.rules, traj, belief, site)
+            lift = _first_takeoff_s(traj, uid) if k == 0 else 0.0
+            if lift > 0.0:
+                start = p.start.vehicle(uid)
+                ground: Mode = "dock" if start.host else "landed"
+                out.append(
+                    Breakpoint(
+                        0.0, here[0], here[1], ground, host=start.host, energy_j=belief, site=site
+                    )
+                )
+                belief = max(0.0, belief - p.rules.takeoff_energy_j)
+                site = None  # visited standing there, at t = 0
+            out += _flight(path, t0 + lift, step - lift, spec, p.rules, traj, belief, site)
         elif st.action is UavAction.DOCK:
             out.append(
                 Breakpoint(t0, here[0], here[1], "dock", host=st.host, energy_j=belief, site=site)
@@ -205,6 +224,31 @@ def _flight(
     else:
         out.append(Breakpoint(arrive, end[0], end[1], "landed"))
     return out
+
+
+def _first_takeoff_s(traj: DiscreteTrajectory, uid: str) -> float:
+    """When a UAV on the ground at the start that flies in step 0 can be airborne."""
+    p = traj.system.problem
+    rules = p.rules
+    if rules.takeoff_time_s <= 0.0 and rules.takeoff_energy_j <= 0.0:
+        return 0.0
+
+    def lifts(vid: str) -> bool:
+        first = traj.uav[vid][0]
+        return not p.start.vehicle(vid).airborne and first.action in (
+            UavAction.FLY,
+            UavAction.SWEEP,
+        )
+
+    if not lifts(uid):
+        return 0.0
+    w = max(rules.takeoff_time_s, 1e-3)
+    if not rules.single_pad_operations:
+        return _ceil_ms(w)
+    host = p.start.vehicle(uid).host
+    before = [v for v in sorted(traj.uav) if v < uid and lifts(v)]
+    before = [v for v in before if p.start.vehicle(v).host == host]
+    return _ceil_ms(w * (1 + len(before)))
 
 
 def _ugv_host_at(traj: DiscreteTrajectory, xy: XY, k: int) -> str | None:

@@ -20,6 +20,7 @@ __all__ = [
     "UgvStep",
     "airborne",
     "on_ground",
+    "start_takeoff_cost",
     "transition_errors",
 ]
 
@@ -98,6 +99,18 @@ def airborne(system: SampledSystem, step: UavStep) -> bool:
     return step.action is not None and not on_ground(system, step)
 
 
+def start_takeoff_cost(system: SampledSystem, uav: str) -> int:
+    """Levels a UAV on the ground at the start pays if it flies in step 0.
+
+    The paper's T_d starts every vehicle in x_0 and charges no take-off there; the
+    continuous model (ground rules) makes a UAV standing on a pad at t = 0 stand its
+    take-off window and pay its energy before it flies, so step 0's flight pays it.
+    """
+    if system.problem.start.vehicle(uav).airborne:
+        return 0
+    return system.uav_levels[uav].takeoff_cost
+
+
 def transition_errors(traj: DiscreteTrajectory) -> list[str]:
     """Every way `traj` leaves T_d (empty: it is an execution trajectory of S_d)."""
     s = traj.system
@@ -117,6 +130,7 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
             # A ground step that the next step takes off from pays the take-off (its last
             # seconds in the continuous model).
             takeoff = lv.takeoff_cost if on_ground(s, a) and airborne(s, b) else 0
+            lift = start_takeoff_cost(s, uid) if k == 0 else 0  # paid by step 0's flight
             if b.level < lv.reserve or b.level > lv.levels:
                 errors.append(
                     f"{uid} step {k}: level {b.level} outside [{lv.reserve}, {lv.levels}]"
@@ -125,7 +139,7 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
                 if b.node not in s.uav_neighbours[uid][a.node]:
                     errors.append(f"{uid} step {k}: {a.node}->{b.node} is not a neighbour")
                     continue
-                cost = lv.class_cost[s.uav_class_of(uid, a.node, b.node)]
+                cost = lv.class_cost[s.uav_class_of(uid, a.node, b.node)] + lift
                 if b.level > a.level - cost:
                     errors.append(
                         f"{uid} step {k}: flight costs {cost}, level {a.level}->{b.level}"
@@ -135,7 +149,7 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
                 if sw is None:
                     errors.append(f"{uid} step {k}: {a.node}->{b.node} is not a road sweep")
                     continue
-                cost = lv.class_cost[s.uav_class_of_distance(uid, sw.length_m)]
+                cost = lv.class_cost[s.uav_class_of_distance(uid, sw.length_m)] + lift
                 if b.level > a.level - cost:
                     errors.append(f"{uid} step {k}: sweep costs {cost}, level {a.level}->{b.level}")
             elif a.action is UavAction.STAY:

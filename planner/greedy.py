@@ -250,7 +250,12 @@ def construct_pass(
     ugv_docking = (
         rules.ugv_max_speed_docking_mps is None and rules.ugv_max_speed_charging_mps is None
     )
-    uavs = [_Uav(a.id, s.start_node[a.id], s.uav_levels[a.id].start) for a in p.uavs]
+    # A UAV standing at the start takes off like one that spent the last step on the ground.
+    standing = {v.id for v in p.start.vehicles if v.type == "uav" and not v.airborne}
+    uavs = [
+        _Uav(a.id, s.start_node[a.id], s.uav_levels[a.id].start, on_ground=a.id in standing)
+        for a in p.uavs
+    ]
     order = list(reversed(uavs)) if params.reverse_uavs else uavs
     ugvs = [_Ugv(a.id, s.start_node[a.id], s.ugv_levels[a.id].start) for a in p.ugvs]
     paths = {u.id: _paths(s, u.id) for u in uavs}
@@ -358,7 +363,9 @@ def construct_pass(
                 new_level = u.level - lv.landed_cost
             if new_level < lv.reserve:
                 raise InfeasibleError(f"{u.id} cannot keep its reserve at step {k}")
-            u.steps.append(UavStep(u.node, u.level, action, host))
+            # Step 0's boundary is the start itself: its flight pays the take-off
+            # (planner.discrete.start_takeoff_cost), the start level stays as it was.
+            u.steps.append(UavStep(u.node, on_pad_level if k == 0 else u.level, action, host))
             u.node, u.level = nxt, new_level
             u.host = host
             u.charging = action is not UavAction.FLY and new_level > u.steps[-1].level

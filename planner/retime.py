@@ -141,9 +141,52 @@ def _build_graph(
                     g.union((host.id, j0), (v.id, i))
                     if b.t <= host.points[-1].t + _SYNC_S:
                         g.union((host.id, j1), (v.id, i + 1))
+    if rules.single_pad_operations:
+        g.edges += _pad_order(vehicles, problem)
     for vid in vehicles:
         g.union((vid, 0), next(iter(vehicles)) and (next(iter(vehicles)), 0))
     return g, index_of_time
+
+
+def _pad_order(
+    vehicles: dict[str, _Vehicle], problem: PlanningProblem
+) -> list[tuple[tuple[str, int], tuple[str, int], int]]:
+    """One landing or take-off at a time on each host, in the incumbent's order.
+
+    A landing window opens at its ground segment's first breakpoint and lasts
+    `landing_time_s`; a take-off window closes at the breakpoint after its ground
+    segment and lasts `takeoff_time_s` (planner.implementation.GroundPhase). Each
+    window on a host must close before the next one opens: an edge from the anchor
+    of one to the anchor of the next, for the pairs the incumbent already keeps apart.
+    """
+    rules = problem.rules
+    land, lift = rules.landing_time_s, rules.takeoff_time_s
+    air = ("move", "hover")
+    # host -> (lo, hi, anchor, offset of lo from the anchor, offset of hi, uav)
+    windows: dict[str, list[tuple[float, float, tuple[str, int], float, float, str]]] = {}
+    for v in vehicles.values():
+        if v.type != "uav":
+            continue
+        pts = v.points
+        for i in range(len(pts) - 1):
+            a = pts[i]
+            if a.mode not in ("dock", "landed") or a.host is None:
+                continue
+            if i > 0 and pts[i - 1].mode in air:
+                w = (a.t, a.t + land, (v.id, i), 0.0, land, v.id)
+                windows.setdefault(a.host, []).append(w)
+            if pts[i + 1].mode in air:
+                b = pts[i + 1]
+                w = (b.t - lift, b.t, (v.id, i + 1), -lift, 0.0, v.id)
+                windows.setdefault(a.host, []).append(w)
+    edges = []
+    for ws in windows.values():
+        ws.sort()
+        for w1, w2 in itertools.pairwise(ws):
+            if w1[5] != w2[5] and w1[1] <= w2[0] + 1e-6:
+                weight = w1[4] - w2[3]  # hi1 <= lo2
+                edges.append((w1[2], w2[2], math.ceil(weight * 1000.0 - 1e-6)))
+    return edges
 
 
 def _index_at(v: _Vehicle, t: float) -> int:

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import z3
 
-from planner.discrete import DiscreteTrajectory, UavAction, UavStep, UgvStep
+from planner.discrete import DiscreteTrajectory, UavAction, UavStep, UgvStep, start_takeoff_cost
 from planner.errors import InfeasibleError, SolverTimeout
 from planner.sampling import SampledSystem, Sweep
 
@@ -366,9 +366,11 @@ class _Model:
                     )
                 )
             add(_implies(_and(stay, here[p]), nxt[p]))
-        add(_implies(_and(run, fly), b1 <= b0 - lv.class_cost[0]))
+        lift = start_takeoff_cost(s, u) if k == 0 else 0  # a take-off from the start's pad
+        add(_implies(_and(run, fly), b1 <= b0 - lv.class_cost[0] - lift))
         for j in range(1, classes):
-            add(_implies(_and(run, fly, _not(le[j - 1])), b1 <= b0 - lv.class_cost[j]))
+            cost = lv.class_cost[j] + lift
+            add(_implies(_and(run, fly, _not(le[j - 1])), b1 <= b0 - cost))
         # Staying: charge on a charging depot's pad, sit on another depot, else landed/hover.
         at_depot = (
             _or([here[d] for d in self.depot_nodes]) if self.depot_nodes else z3.BoolVal(False)
@@ -425,6 +427,7 @@ class _Model:
                 lits.append(e)
                 edges.append((p, sw, e))
                 cost = lv.class_cost[s.uav_class_of_distance(u, sw.length_m)]
+                cost += start_takeoff_cost(s, u) if k == 0 else 0
                 add(_implies(e, _and(sweep, here[p], nxt[sw.target])))
                 add(_implies(_and(run, e), b1 <= b0 - cost))
             add(_implies(_and(sweep, here[p]), _or(lits)))

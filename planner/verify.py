@@ -7,6 +7,12 @@ re-simulates the plan with nothing but the power curves
 fleet's ground rules. It collects every violation and never raises on a
 semantically bad plan (a malformed file is `PlanFormatError`, raised by
 `planner.plan` while parsing).
+
+Given the state the plan starts from (`start`, a planning problem's), it also
+checks what the file alone cannot say: a plan file's first segment in the air
+reads as a UAV already flying at t = 0, so a UAV standing on the ground in
+`start` must first stand its take-off window (ground rules), or it would take
+off for free.
 """
 
 from __future__ import annotations
@@ -21,8 +27,9 @@ from enum import Enum
 from shapely.geometry import LineString, Point
 from shapely.geometry.base import BaseGeometry
 
-from planner.implementation import Segment, Simulation, simulate
+from planner.implementation import AIRBORNE_MODES, Segment, Simulation, simulate
 from planner.plan import Plan
+from planner.transition import SystemState
 from planner.world import World
 from vehicle_models.fleet import FleetConfig
 
@@ -100,11 +107,15 @@ class _Context:
 Check = Callable[[_Context], Iterator[Violation]]
 
 
-def verify(plan: Plan, fleet: FleetConfig, world: World) -> VerificationReport:
-    """Re-simulate `plan` and check every rule of the continuous model."""
+def verify(
+    plan: Plan, fleet: FleetConfig, world: World, start: SystemState | None = None
+) -> VerificationReport:
+    """Re-simulate `plan` and check every rule of the continuous model (and of `start`)."""
     sim = simulate(plan, fleet, world)
     ctx = _Context(plan, fleet, world, sim, _road_region(world))
     violations = tuple(v for check in _CHECKS for v in check(ctx))
+    if start is not None:
+        violations += tuple(_check_start(ctx, start))
     return VerificationReport(
         ok=not violations,
         violations=violations,
@@ -358,6 +369,22 @@ def _check_single_pad(ctx: _Context) -> Iterator[Violation]:
                 if lo2 < hi and lo < hi and vid2 != vid:
                     msg = f"landing/take-off on {host} overlaps {vid}'s"
                     yield Violation(ViolationKind.LANDING, vid2, lo2, msg)
+
+
+def _check_start(ctx: _Context, start: SystemState) -> Iterator[Violation]:
+    """A UAV on the ground at the start takes off through its window, not in the air at t = 0."""
+    rules = ctx.sim.rules
+    if rules.takeoff_time_s <= 0.0 and rules.takeoff_energy_j <= 0.0:
+        return
+    grounded = {v.id for v in start.vehicles if v.type == "uav" and not v.airborne}
+    for vid in ctx.sim.uav_specs:
+        segs = ctx.sim.segments(vid)
+        if vid in grounded and segs and segs[0].mode in AIRBORNE_MODES:
+            msg = (
+                f"on the ground at the start, but {segs[0].mode} from t = 0: a take-off "
+                f"stands {rules.takeoff_time_s:g} s and {rules.takeoff_energy_j:g} J on the pad"
+            )
+            yield Violation(ViolationKind.LANDING, vid, 0.0, msg)
 
 
 def _check_docking_speed(ctx: _Context) -> Iterator[Violation]:

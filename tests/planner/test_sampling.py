@@ -16,6 +16,7 @@ from planner.discrete import (
     UgvStep,
     airborne,
     on_ground,
+    start_takeoff_cost,
     transition_errors,
 )
 from planner.implementation import simulate
@@ -99,6 +100,11 @@ def _random_trajectory(system, choices):
             break
         action, nxt, new_level = options[(c // 7) % len(options)]
         step = UavStep(node, level, action, g if action is UavAction.DOCK else None)
+        if not uav and airborne(system, step):
+            # Step 0's flight pays a take-off from the start's pad (start_takeoff_cost).
+            new_level -= start_takeoff_cost(system, u)
+            if new_level < lv.reserve:
+                break
         if prev_ground and airborne(system, step):
             # The ground step before pays this take-off (T_d's cross-step rule).
             level -= lv.takeoff_cost
@@ -124,7 +130,10 @@ def _random_trajectory(system, choices):
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 3), choices=st.lists(st.integers(0, 10_000), min_size=1, max_size=12))
 def test_discrete_energy_never_exceeds_continuous(strict, seed, choices):
-    """Along any trajectory of S_d, level * unit <= the continuous model's energy at each step."""
+    """Along any trajectory of S_d, level * unit <= the continuous model's energy at each step.
+
+    At k = 0 that energy is the start's, before anything happens at t = 0 (a take-off from the
+    start's pad pays its energy at t = 0: it belongs to step 0)."""
     fleet = small_fleet(seed, uavs=1, strict=strict)
     system = build_sampled_system(PlanningProblem.from_fleet(fleet))
     traj = _random_trajectory(system, choices)
@@ -134,6 +143,8 @@ def test_discrete_energy_never_exceeds_continuous(strict, seed, choices):
     step = system.step_s
     for vid, steps in [*traj.uav.items(), *traj.ugv.items()]:
         unit = (system.uav_levels.get(vid) or system.ugv_levels[vid]).unit_j
+        start = plan.vehicle(vid).initial_energy_j
         for k, st_k in enumerate(steps):
             t = min(k * step, plan.mission_time_s)
-            assert st_k.level * unit <= sim.energy_at(vid, t) + 1e-6, (vid, k)
+            energy = start if k == 0 else sim.energy_at(vid, t)
+            assert st_k.level * unit <= energy + 1e-6, (vid, k)

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from planner.implementation import simulate
 from planner.plan import Breakpoint, Mode, Plan, VehiclePlan
+from planner.problem import PlanningProblem
 from planner.verify import VerificationReport, ViolationKind, verify
 from planner.world import World
 from vehicle_models.fleet import FleetConfig, parse_fleet
@@ -365,6 +366,36 @@ def test_ugv_too_fast_while_a_uav_takes_off(strict: tuple[FleetConfig, World]) -
     report = check(strict)
     slow = [x for x in report.violations if x.kind is K.LANDING]
     assert [(x.vehicle, x.t) for x in slow] == [("uav1", 244.0)]
+
+
+@pytest.mark.parametrize("first", ["move", "dock"])
+def test_a_uav_standing_at_the_start_stands_its_take_off_window(
+    strict: tuple[FleetConfig, World], tiny: tuple[FleetConfig, World], first: str
+) -> None:
+    """From a start on depot D, a plan flying uav2 from t = 0 takes off for free (the file
+    alone reads it as already airborne); standing 6 s on D first is a take-off."""
+    lift = 0.0 if first == "move" else 6.0
+    pad = (bp(0, D, "dock", "D"),) if first == "dock" else ()
+    uav2 = vp(
+        "uav2",
+        *pad,
+        bp(lift, D, "move"),
+        bp(lift + 50, (500, 400), "move"),
+        bp(200, D, "dock", "D"),
+        bp(400, D, "end"),
+    )
+    for rules, fleet_world in (("strict", strict), ("paper", tiny)):
+        fleet, world = fleet_world
+        plan = plan_of({**base_vehicles(), "uav2": uav2}, world)
+        start = PlanningProblem.from_fleet(fleet, world).start
+        found = [
+            x for x in verify(plan, fleet, world, start).violations if "at the start" in x.message
+        ]
+        assert [(x.vehicle, x.t) for x in found] == (
+            [("uav2", 0.0)] if (rules, first) == ("strict", "move") else []
+        )
+        # Without the start state the file is read as it stands.
+        assert not [x for x in verify(plan, fleet, world).violations if "at the start" in x.message]
 
 
 def test_verify_never_raises_on_a_nonsense_plan(tiny: tuple[FleetConfig, World]) -> None:
