@@ -47,7 +47,7 @@ import math
 from collections.abc import Awaitable, Callable, Sequence
 from typing import TypeVar
 
-from gcs_bridge.hub import ActivePlan, Hub
+from gcs_bridge.hub import PAD_SLOP_S, ActivePlan, Hub
 from gcs_bridge.mavlink import (
     CommandRejected,
     CommandTimeout,
@@ -79,6 +79,7 @@ ARRIVAL_MARGIN_S = 10.0
 STALL_S = 1800.0  # vehicle seconds past the planned rendezvous before a landed UAV gives up
 TAKEOFF_S = 120.0  # vehicle seconds allowed for leaving the ground after MISSION_START
 LANDING_S = 600.0  # vehicle seconds allowed for a commanded landing
+PAD_WAIT_S = 300.0  # vehicle seconds a take-off or landing waits for a busy pad (single-pad rules)
 ATTEMPTS = 5
 
 OnUpload = Callable[[str, Sequence[PlannedItem]], None]
@@ -258,13 +259,21 @@ class UavExecutor(VehicleExecutor):
     async def _launch(self, items: Sequence[PlannedItem]) -> None:
         """Upload a mission that starts with a take-off, arm and start it, wait until airborne."""
         self.hub.set_phase(self.id, "departing")
+        host = self.hub.placement(self.id).host
         await self._upload(items, self._leg_name())
         self.uploaded = tuple(items)
         await self._retrying("GUIDED", lambda: self.vehicle.set_mode("GUIDED"))
         await self._retrying("arm", lambda: self.vehicle.arm())
         await self._set_current(0)
+        rules = self.hub.fleet.rules
+        pad = host if rules.single_pad_operations else None  # one take-off at a time from it
+        if pad is not None:
+            await self._pad_turn(pad)
+            self.hub.pad_busy(pad, self.hub.now() + rules.takeoff_time_s + PAD_SLOP_S)
         await self._retrying("mission start", lambda: self.vehicle.start_mission())
         await self.hub.until(lambda: self.hub.airborne(self.id), TAKEOFF_S)
+        if pad is not None:
+            self.hub.pad_busy(pad, self.hub.now() + PAD_SLOP_S)
         self.hub.took_off(self.id)
         self.hub.event(
             "takeoff",
@@ -272,6 +281,22 @@ class UavExecutor(VehicleExecutor):
             leg=self._leg_name(),
             energy_j=round(self.hub.energy_j(self.id)),
         )
+
+    async def _pad_turn(self, host: str) -> None:
+        """Single-pad rules: wait until no other UAV lands on or takes off from `host`."""
+        if self.hub.pad_free(host, self.id):
+            return
+        self.hub.set_phase(self.id, f"waiting for the pad on {host}")
+        try:
+            await self.hub.until(lambda: self.hub.pad_free(host, self.id), PAD_WAIT_S)
+        except TimeoutError:
+            log.warning("%s: %s stayed busy for %g s; going on", self.id, host, PAD_WAIT_S)
+
+    def _touched_down(self, host: str | None) -> None:
+        """A landing on `host` keeps its pads busy through the landing window (single-pad)."""
+        rules = self.hub.fleet.rules
+        if host is not None and rules.single_pad_operations:
+            self.hub.pad_busy(host, self.hub.now() + rules.landing_time_s + PAD_SLOP_S)
 
     def _hop_items(self, ugv: str) -> tuple[PlannedItem, ...]:
         here, pad = self.tel, self.hub.latest[ugv]
@@ -380,6 +405,8 @@ class UavExecutor(VehicleExecutor):
 
         await self.hub.until(lambda: self._ugv_here(r) or self._running_low() or may_land_off_pad())
         if self._ugv_here(r):
+            if self.hub.fleet.rules.single_pad_operations:
+                await self._pad_turn(r.ugv)
             self.hub.set_phase(self.id, "landing")
             u = self.hub.latest[r.ugv]
             await self._land((u.lat or r.lat, u.lon or r.lon))
@@ -408,6 +435,7 @@ class UavExecutor(VehicleExecutor):
         )
         await self._land((r.lat, r.lon))
         if self.hub.settle(self.id, prefer=r.ugv).host == r.ugv:
+            self._touched_down(r.ugv)
             return  # the UGV was within the dock radius at touch-down: it took the UAV on board
         # Not "waiting for ...": on the ground the UAV spends nothing, so a better plan may be
         # adopted meanwhile (`live.busy`); the wait ends with it.
@@ -445,6 +473,7 @@ class UavExecutor(VehicleExecutor):
 
     async def _landed(self, leg: Leg) -> None:
         place = self.hub.settle(self.id, prefer=leg.lands_on)
+        self._touched_down(place.host)
         self.hub.event(
             "dock" if place.host else "landed",
             vehicle=self.id,

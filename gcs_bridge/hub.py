@@ -29,7 +29,7 @@ from gcs_bridge.livestate import (
     mode_hint,
     place_of,
 )
-from gcs_bridge.mavlink import Telemetry
+from gcs_bridge.mavlink import LandedState, Telemetry
 from gcs_bridge.missions import Hold, VehicleMissions
 from gcs_bridge.mqtt import Publisher
 from planner.plan import Plan
@@ -43,6 +43,11 @@ log = logging.getLogger(__name__)
 
 SAMPLE_EVERY_S = 0.5  # executed-record samples at most this often (BATTERY_STATUS is 1 Hz)
 MIN_WALL_TIMEOUT_S = 3.0
+# Under single-pad rules a host's landings and take-offs are kept apart by this much more
+# than their windows: the record, sampled at ~1 Hz, places a take-off up to a sample late
+# and a landing up to a sample early (gcs_bridge/timeline.py).
+PAD_SLOP_S = 1.5
+DESCENT_RADIUS_M = 60.0  # a UAV coming down this close to a host is landing on it
 
 
 @dataclass(frozen=True)
@@ -107,6 +112,7 @@ class Hub:
         self._last_sample: dict[str, tuple[float, str, str | None]] = {}
         self._last_battery: dict[str, object] = {}
         self._closing: set[str] = set()  # vehicles whose next battery report closes the record
+        self._pad_busy: dict[str, float] = {}  # host -> mission time its pads are free again
 
     async def final_samples(self, timeout_s: float) -> None:
         """One more record sample of every linked vehicle, paired with a battery report sent
@@ -273,6 +279,33 @@ class Hub:
         if parked == "end":
             return still
         return isinstance(parked, Hold) and uav in parked.landing and still
+
+    # One landing or take-off at a time (ground rules) ---------------------------------
+
+    def pad_free(self, host: str, for_uav: str) -> bool:
+        """No landing or take-off of another UAV on `host` is under way (single-pad rules)."""
+        if self.now() < self._pad_busy.get(host, -math.inf):
+            return False
+        hx, hy = self._host_xy(host)
+        for v in self.fleet.uavs:
+            tel = self.latest.get(v.id)
+            if v.id == for_uav or tel is None or tel.x is None or tel.y is None:
+                continue
+            coming_down = tel.landed_state is LandedState.LANDING
+            if coming_down and math.hypot(tel.x - hx, tel.y - hy) <= DESCENT_RADIUS_M:
+                return False
+        return True
+
+    def pad_busy(self, host: str, until_s: float) -> None:
+        """A landing or take-off on `host` keeps its pads busy until mission time `until_s`."""
+        self._pad_busy[host] = max(self._pad_busy.get(host, -math.inf), until_s)
+
+    def _host_xy(self, host: str) -> tuple[float, float]:
+        tel = self.latest.get(host)
+        if tel is not None and tel.x is not None and tel.y is not None:
+            return (tel.x, tel.y)
+        d = self.world.depot(host)
+        return (d.x, d.y)
 
     # Events ------------------------------------------------------------------------
 

@@ -385,3 +385,50 @@ async def test_a_leg_planned_from_a_ugv_the_uav_is_not_on_is_not_flown(
 
 def _failed(tasks: list[asyncio.Task[None]]) -> bool:
     return any(t.done() for t in tasks)
+
+
+@pytest.mark.timeout(240)
+async def test_single_pad_rules_keep_two_take_offs_from_one_depot_apart(
+    mavlink_fleet: FleetConfig,
+):
+    """Both UAVs are planned to leave depot B half a second apart; with one pad operation at a
+    time and 6-s take-offs, uav2 waits for uav1's take-off, so the record keeps them apart."""
+    rules = {"single_pad_operations": True, "takeoff_time_s": 6.0, "takeoff_energy_j": 4000.0}
+    fleet = mavlink_fleet.model_copy(update={"rules": mavlink_fleet.rules.model_copy(update=rules)})
+
+    def trip(vid: str, lift: float) -> VehiclePlan:
+        return VehiclePlan(vid, "uav", 287_700.0, (
+            Breakpoint(0, *B, "dock", host="B"),
+            Breakpoint(lift, *B, "move"),
+            Breakpoint(lift + 100, *P, "move"),
+            Breakpoint(lift + 200, *B, "dock", host="B"),
+            Breakpoint(400, *B, "end", host="B"),
+        ))  # fmt: skip
+
+    ugv = VehiclePlan("ugv1", "ugv", 25_010_000.0, (Breakpoint(0, *B, "wait"),
+                                                    Breakpoint(400, *B, "end")))  # fmt: skip
+    plan = Plan("arl-corridor", fleet.origin.lat, fleet.origin.lon, (TaskSitePoint("P", *P),),
+                (trip("uav1", 6.0), trip("uav2", 6.5), ugv), 400.0, 106.0)  # fmt: skip
+    async with live_hub(fleet) as (hub, vehicles, _):
+        missions = plan_to_missions(plan, fleet, hub.frame, world=hub.world)
+        executors = [
+            UavExecutor(hub, vehicles[u], lambda vid, items: None) for u in ("uav1", "uav2")
+        ]
+        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
+        tasks = [asyncio.create_task(e.run()) for e in executors]
+        try:
+            await hub.until(
+                lambda: all(hub.phase(u) == "done" for u in ("uav1", "uav2")) or _failed(tasks),
+                1500.0,
+            )
+        finally:
+            for task in tasks:
+                task.cancel()
+            results = await asyncio.gather(*tasks, return_exceptions=True)
+        assert not [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
+        first_air = {
+            u: min(s.t for s in hub.recorder.samples(u) if s.mode in ("move", "hover"))
+            for u in ("uav1", "uav2")
+        }
+        assert first_air["uav2"] - first_air["uav1"] >= 6.0
+        assert not [v for v in record_report(hub, fleet) if "overlaps" in v]
