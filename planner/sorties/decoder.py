@@ -6,7 +6,8 @@ implementation ζ in the continuous model (no sampled system, no time step):
 
 * every UGV drives the along-road shortest paths through its sites at its top
   speed (the charging speed limit, if the rules set one, so a UAV may charge
-  on it at any time) and then waits where its last site is;
+  on it at any time, unless UAVs meet it only parked: then it charges them
+  only once parked) and then waits where its last site is;
 * every UAV, given those UGV trajectories, flies each sortie straight from
   site to site at its top speed (its energy per metre falls with speed up to
   the limit, so top speed is both the fastest and the cheapest way to cover a
@@ -143,9 +144,14 @@ class Decoder:
 
     def ugv_speed(self, gid: str) -> float:
         v = self._ugv_spec(gid).max_speed_mps
-        if self.rules.ugv_max_speed_charging_mps is not None:
+        if self.rules.ugv_max_speed_charging_mps is not None and not self.parked_only:
             v = min(v, self.rules.ugv_max_speed_charging_mps)
         return max(0.1, v - UGV_SPEED_MARGIN_MPS)
+
+    def _charges_moving(self, gid: str) -> bool:
+        """Whether a UAV aboard UGV gid charges while it drives (Eq. 22 under the rules)."""
+        limit = self.rules.ugv_max_speed_charging_mps
+        return limit is None or self.ugv_speed(gid) <= limit
 
     def decode_ugv(self, gid: str, route: Sequence[int]) -> UgvTrack:
         st = self.problem.start.vehicle(gid)
@@ -410,6 +416,8 @@ class Decoder:
         spec, _, epm, _ = self._uav(uid)
         r = self.rules
         c0 = max(st.t, st.charge_from)
+        if not self._charges_moving(g.id):
+            c0 = max(c0, g.moving_until)  # it charges once the UGV has parked
 
         def margin(tau: float) -> tuple[float, float]:
             e = spec.charged(st.e, max(0.0, tau - r.takeoff_time_s - c0)) - r.takeoff_energy_j
