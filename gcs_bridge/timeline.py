@@ -53,10 +53,15 @@ sample interval of standing at Pe_g(0+) - Pe_g(0) = 174 W, a repair that takes
 time from a `wait` likewise, and a UGV pays a docked UAV's charge for up to one
 sample interval more than it did (Eq. 22), at most 310.8 W per docking.
 
-Not exact: under ground rules with landing and take-off windows (arl-strict)
-the model charges nothing during a landing's 30 s, while the mock simulates
-only the windows' energies and charges at once, so such a record's beliefs
-can exceed its re-simulation.
+Ground rules with landing and take-off windows (arl-strict): the mock, like
+the model, charges nothing for `landing_time_s` after a touch-down and stands
+`takeoff_time_s` on the pad before it lifts off. The record's ground segment
+runs from the last air sample to the first one, so it starts up to a sample
+before the touch-down and ends up to a sample after the lift-off: its windows
+sit within a sample of the true ones, and its re-simulation charges at least
+as long as the vehicle did, so the measured energies stay at or under it.
+(Under single-pad rules the bridge keeps a host's windows 1.5 s further apart
+than the rules ask, for that slop.)
 """
 
 from __future__ import annotations
