@@ -140,12 +140,11 @@ def shrinking_horizon(
     visited: set[str] = set()
     all_sites = problem.sites
     needs = SolverNeeds()  # what each solver took to return, carried from step to step
+    cut = step_s  # how far the last step executed
     for k in range(max_steps):
         left = tuple(s for s in all_sites if s.id not in visited)
         current = current.with_state(current.start, left)
-        shifted = (
-            shift_plan(incumbent, current, step_s, [s.id for s in left]) if incumbent else None
-        )
+        shifted = shift_plan(incumbent, current, cut, [s.id for s in left]) if incumbent else None
         if shifted is not None:
             try:
                 verified(shifted, current)
@@ -186,15 +185,37 @@ def shrinking_horizon(
             visited |= set(sim.visit_times)
             offset += chosen.mission_time_s
             break
-        pieces.append(_piece(chosen, step_s, offset))
-        visited |= {s for s, t in sim.visit_times.items() if t <= step_s}
-        current = current.with_state(state_after(sim, chosen, step_s))
+        cut = _outside_windows(sim, step_s)
+        pieces.append(_piece(chosen, cut, offset))
+        visited |= {s for s, t in sim.visit_times.items() if t <= cut}
+        current = current.with_state(state_after(sim, chosen, cut))
         incumbent = chosen
-        offset += step_s
+        offset += cut
     else:
         raise PlanningError(f"the mission did not finish within {max_steps} steps")
     executed = _join(problem, pieces, offset)
     return ExecutionResult(executed, tuple(records))
+
+
+def _outside_windows(sim: Simulation, t: float) -> float:
+    """The first time from t on at which no UAV is inside a landing or take-off window.
+
+    A state x carries no memory of a window under way, so a step that ended inside
+    one would let the next plan charge a UAV that is still landing (or take off one
+    that already is): the step runs on to the window's end (at most a few windows).
+    """
+    for _ in range(10):
+        inside = [
+            hi
+            for vid in sim.uav_specs
+            for ph in sim.ground_phases(vid)
+            for lo, hi in ph.windows
+            if lo + 1e-9 < t < hi - 1e-9
+        ]
+        if not inside:
+            return t
+        t = max(inside)
+    return t
 
 
 def _join(

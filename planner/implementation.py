@@ -91,25 +91,41 @@ class Segment:
 class GroundPhase:
     """A UAV ground segment (dock / landed) with its landing and take-off windows.
 
-    Ground rules: a ground segment entered from the air starts with a landing
+    Ground rules: a stay on the ground entered from the air starts with a landing
     of `landing_time_s`, one followed by flight ends with a take-off of
-    `takeoff_time_s`; neither window charges. Windows are clipped to the segment.
+    `takeoff_time_s`; neither window charges. A stay is the run of consecutive
+    ground segments in one place (one host, or one spot off-pad): a plan may cut
+    it with breakpoints (a UGV's, a step's), and the windows belong to the whole
+    run, clipped to it. `landing` is set on the run's first segment, `takeoff` on
+    its last, `required_s` on its first (with `run`, the run's span).
     """
 
     segment: Segment
     landing: tuple[float, float] | None
     takeoff: tuple[float, float] | None
     required_s: float
+    run: tuple[float, float]
+    charge_span: tuple[float, float]  # the run's time between its windows
 
     @property
     def charge_window(self) -> tuple[float, float]:
-        start = self.landing[1] if self.landing else self.segment.t0
-        end = self.takeoff[0] if self.takeoff else self.segment.t1
-        return (start, max(start, end))
+        lo = max(self.segment.t0, self.charge_span[0])
+        hi = min(self.segment.t1, self.charge_span[1])
+        return (lo, max(lo, hi))
 
     @property
     def windows(self) -> tuple[tuple[float, float], ...]:
         return tuple(w for w in (self.landing, self.takeoff) if w is not None)
+
+
+def _same_stay(a: Segment, b: Segment) -> bool:
+    """Two consecutive ground segments of one stay: same mode and host, no move between."""
+    return (
+        b.mode in GROUND_MODES
+        and a.mode == b.mode
+        and a.host == b.host
+        and (a.mode == "dock" or math.dist(a.p1, b.p0) < 1e-6)
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,17 +178,35 @@ class Simulation:
 
     def _ground_phases(self, vid: str) -> tuple[GroundPhase, ...]:
         segs = self._segments[vid]
+        r = self.rules
         out = []
-        for i, s in enumerate(segs):
-            if s.mode not in GROUND_MODES:
+        i = 0
+        while i < len(segs):
+            if segs[i].mode not in GROUND_MODES:
+                i += 1
                 continue
+            j = i  # the run of ground segments in one place: segs[i..j]
+            while j + 1 < len(segs) and _same_stay(segs[j], segs[j + 1]):
+                j += 1
+            t0, t1 = segs[i].t0, segs[j].t1
             lands = i > 0 and segs[i - 1].mode in AIRBORNE_MODES
-            takes_off = i + 1 < len(segs) and segs[i + 1].mode in AIRBORNE_MODES
-            r = self.rules
-            landing = (s.t0, min(s.t1, s.t0 + r.landing_time_s)) if lands else None
-            takeoff = (max(s.t0, s.t1 - r.takeoff_time_s), s.t1) if takes_off else None
+            takes_off = j + 1 < len(segs) and segs[j + 1].mode in AIRBORNE_MODES
+            landing = (t0, min(t1, t0 + r.landing_time_s)) if lands else None
+            takeoff = (max(t0, t1 - r.takeoff_time_s), t1) if takes_off else None
             required = r.landing_time_s * lands + r.takeoff_time_s * takes_off
-            out.append(GroundPhase(s, landing, takeoff, required))
+            span = (landing[1] if landing else t0, takeoff[0] if takeoff else t1)
+            for k in range(i, j + 1):
+                out.append(
+                    GroundPhase(
+                        segs[k],
+                        landing if k == i else None,
+                        takeoff if k == j else None,
+                        required if k == i else 0.0,
+                        (t0, t1),
+                        span,
+                    )
+                )
+            i = j + 1
         return tuple(out)
 
     def _lump_energies(self, vid: str) -> dict[float, float]:

@@ -161,9 +161,20 @@ CHECK_HEADROOM = 2.0  # times the warm start's check, kept back from Z3 for chec
 def _checked(
     traj: DiscreteTrajectory, problem: PlanningProblem, info: dict[str, object]
 ) -> tuple[SolverResult | None, str | None]:
-    """A trajectory's plan with its report, or why it failed the continuous-model check."""
+    """A trajectory's plan with its report, or why it failed the continuous-model check.
+
+    A plan that fails on its timing alone (a step-0 flight squeezed behind a take-off
+    window from the start's pad, say) gets one re-timing on the same geometry.
+    """
+    from planner.retime import retime  # retime builds on this module
+
     plan = trajectory_to_plan(traj)
     try:
         return SolverResult(plan, verified(plan, problem), info), None
     except VerificationFailed as exc:
-        return None, str(exc)
+        failure = str(exc)
+    try:
+        plan = retime(plan, problem)
+        return SolverResult(plan, verified(plan, problem), {**info, "retimed": True}), None
+    except PlanningError:
+        return None, failure

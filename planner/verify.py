@@ -341,9 +341,10 @@ def _check_ground_time(ctx: _Context) -> Iterator[Violation]:
     for vid in ctx.sim.uav_specs:
         for ph in ctx.sim.ground_phases(vid):
             s = ph.segment
-            if s.duration < ph.required_s - 1e-9:
+            stay = ph.run[1] - ph.run[0]
+            if stay < ph.required_s - 1e-9:
                 need = ph.required_s
-                msg = f"{s.mode} of {s.duration:.1f} s, landing + take-off need {need:.1f} s"
+                msg = f"{s.mode} of {stay:.1f} s, landing + take-off need {need:.1f} s"
                 yield Violation(ViolationKind.LANDING, vid, s.t0, msg)
 
 

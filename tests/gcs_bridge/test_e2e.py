@@ -32,6 +32,7 @@ from vehicle_models.geo import LocalFrame
 
 ROOT = Path(__file__).resolve().parents[2]
 FLEET = ROOT / "configs" / "fleet.yaml"
+STRICT = ROOT / "configs" / "arl-strict.yaml"
 MAV_LANDED_STATE_ON_GROUND = 1
 
 
@@ -156,6 +157,22 @@ async def test_link_cut_is_reported_replanned_and_survived(tmp_path: Path, caplo
     assert any(e.startswith("replan step=") for e in events[back:])
     summary = check_records(outcome.record, fleet)
     assert summary["link_losses"] >= 1
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(480)
+async def test_strict_rules_mission_is_flown_exactly(tmp_path: Path):
+    """arl-strict: landing and take-off windows, one pad operation at a time, no off-pad
+    landings, only depot B charges. The mission completes and its record passes the verifier."""
+    fleet = load_fleet(STRICT)
+    async with MockFleet(fleet, speedup=50.0, base_port=0) as mock:
+        opts = BridgeOptions(
+            STRICT, fleet, tmp_path / "run", speedup=50.0, budget_s=3.0,
+            connections={v.id: mock.connection(v.id) for v in fleet.vehicles},
+        )  # fmt: skip
+        outcome = await run_bridge(opts)
+    assert outcome.code == 0, outcome.reason
+    check_records(outcome.record, fleet)
 
 
 async def test_ctrl_c_lands_and_writes_records(tmp_path: Path):

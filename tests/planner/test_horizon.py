@@ -83,3 +83,18 @@ def test_shrinking_horizon_on_small_scenarios(seed):
     problem = PlanningProblem.from_fleet(small_fleet(seed))
     result = shrinking_horizon(problem, make_solvers(["tdo", "retime"]), step_s=300, budget_s=1.5)
     assert verify(result.executed, problem.fleet, problem.world).ok
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_steps_never_end_inside_a_landing_or_take_off_window(seed):
+    """Ground rules: a state carries no memory of a landing under way, so Algorithm 2's steps
+    run on to the window's end; the executed plan of short steps is verified."""
+    problem = PlanningProblem.from_fleet(small_fleet(seed, strict=True))
+    result = shrinking_horizon(problem, make_solvers(["greedy", "sortie"]), step_s=60, budget_s=1.5)
+    report = verify(result.executed, problem.fleet, problem.world)
+    assert report.ok, report.violations
+    sim = simulate(result.executed, problem.fleet, problem.world)
+    windows = [w for u in sim.uav_specs for ph in sim.ground_phases(u) for w in ph.windows]
+    assert windows  # the UAVs did land and take off
+    for step in result.steps:
+        assert not [(lo, hi) for lo, hi in windows if lo + 1e-6 < step.t_s < hi - 1e-6]
