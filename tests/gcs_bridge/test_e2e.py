@@ -20,7 +20,7 @@ import aiomqtt
 import pytest
 from pymavlink import mavutil
 
-from gcs_bridge.runner import BridgeOptions, run_bridge
+from gcs_bridge.runner import BridgeOptions, RunOutcome, run_bridge
 from planner.plan import Plan
 from planner.verify import verify
 from planner.world import World
@@ -135,6 +135,19 @@ async def test_readme_command_flies_the_mission(tmp_path: Path, mosquitto: Mosqu
     assert topics["gcs-bridge/status"][-1] == b"offline"
 
 
+async def fly_in_process(
+    path: Path, record: Path, *, speedup: float, faults: dict[str, FaultConfig] | None = None
+) -> RunOutcome:
+    """The bridge and the mock in this process (3-s plans), for fault knobs and rules."""
+    fleet = load_fleet(path)
+    async with MockFleet(fleet, speedup=speedup, base_port=0, faults=faults) as mock:
+        opts = BridgeOptions(
+            path, fleet, record, speedup=speedup, budget_s=3.0,
+            connections={v.id: mock.connection(v.id) for v in fleet.vehicles},
+        )  # fmt: skip
+        return await run_bridge(opts)
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(480)
 async def test_link_cut_is_reported_replanned_and_survived(tmp_path: Path, caplog):
@@ -143,12 +156,7 @@ async def test_link_cut_is_reported_replanned_and_survived(tmp_path: Path, caplo
     cut = (900.0, 930.0)  # mock world time: uav1 is out on its first leg
     faults = {"uav1": FaultConfig(link_cut=cut)}
     caplog.set_level(logging.INFO, logger="gcs_bridge.hub")
-    async with MockFleet(fleet, speedup=25.0, base_port=0, faults=faults) as mock:
-        opts = BridgeOptions(
-            FLEET, fleet, tmp_path / "run", speedup=25.0, budget_s=3.0,
-            connections={v.id: mock.connection(v.id) for v in fleet.vehicles},
-        )  # fmt: skip
-        outcome = await run_bridge(opts)
+    outcome = await fly_in_process(FLEET, tmp_path / "run", speedup=25.0, faults=faults)
     assert outcome.code == 0, outcome.reason
     events = [r.getMessage() for r in caplog.records if r.name == "gcs_bridge.hub"]
     lost = next(i for i, e in enumerate(events) if e.startswith("link_lost vehicle=uav1"))
@@ -164,15 +172,9 @@ async def test_link_cut_is_reported_replanned_and_survived(tmp_path: Path, caplo
 async def test_strict_rules_mission_is_flown_exactly(tmp_path: Path):
     """arl-strict: landing and take-off windows, one pad operation at a time, no off-pad
     landings, only depot B charges. The mission completes and its record passes the verifier."""
-    fleet = load_fleet(STRICT)
-    async with MockFleet(fleet, speedup=50.0, base_port=0) as mock:
-        opts = BridgeOptions(
-            STRICT, fleet, tmp_path / "run", speedup=50.0, budget_s=3.0,
-            connections={v.id: mock.connection(v.id) for v in fleet.vehicles},
-        )  # fmt: skip
-        outcome = await run_bridge(opts)
+    outcome = await fly_in_process(STRICT, tmp_path / "run", speedup=50.0)
     assert outcome.code == 0, outcome.reason
-    check_records(outcome.record, fleet)
+    check_records(outcome.record, load_fleet(STRICT))
 
 
 async def test_ctrl_c_lands_and_writes_records(tmp_path: Path):
