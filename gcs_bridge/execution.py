@@ -293,7 +293,8 @@ class UavExecutor(VehicleExecutor):
             log.warning("%s: %s stayed busy for %g s; going on", self.id, host, PAD_WAIT_S)
 
     def _touched_down(self, host: str | None) -> None:
-        """A landing on `host` keeps its pads busy through the landing window (single-pad)."""
+        """A landing on `host`: its window runs, and keeps the pads busy (single-pad rules)."""
+        self.hub.touched_down(self.id)
         rules = self.hub.fleet.rules
         if host is not None and rules.single_pad_operations:
             self.hub.pad_busy(host, self.hub.now() + rules.landing_time_s + PAD_SLOP_S)

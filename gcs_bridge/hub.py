@@ -113,6 +113,7 @@ class Hub:
         self._last_battery: dict[str, object] = {}
         self._closing: set[str] = set()  # vehicles whose next battery report closes the record
         self._pad_busy: dict[str, float] = {}  # host -> mission time its pads are free again
+        self._landed_at: dict[str, float] = {}  # UAV -> mission time of its last touch-down
 
     async def final_samples(self, timeout_s: float) -> None:
         """One more record sample of every linked vehicle, paired with a battery report sent
@@ -295,6 +296,16 @@ class Hub:
             if coming_down and math.hypot(tel.x - hx, tel.y - hy) <= DESCENT_RADIUS_M:
                 return False
         return True
+
+    def touched_down(self, uav: str) -> None:
+        """A UAV's touch-down now: its landing window (ground rules) runs from here."""
+        self._landed_at[uav] = self.now()
+
+    def landing_under_way(self) -> bool:
+        """Some UAV touched down less than the rules' landing time ago."""
+        window = self.fleet.rules.landing_time_s
+        now = self.now()
+        return any(now < t + window for t in self._landed_at.values())
 
     def pad_busy(self, host: str, until_s: float) -> None:
         """A landing or take-off on `host` keeps its pads busy until mission time `until_s`."""

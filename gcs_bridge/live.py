@@ -30,6 +30,7 @@ Then only the vehicles whose missions changed get new uploads (`missions_changed
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 import time
@@ -368,9 +369,21 @@ class LiveLoop:
                 hub.event("replan", step=step, adopted=False, reason=hub.planner_status)
                 next_t = hub.now() + self.step_s
                 continue
+            await self._outside_landings()
             await self._step(step)
             step += 1
             next_t = hub.now() + self.step_s
+
+    async def _outside_landings(self) -> None:
+        """Ground rules: plan only once no UAV is inside its landing window.
+
+        A state carries no memory of a landing under way (the UAV stands on its pad, but
+        does not charge for `landing_time_s`), so a plan from it would count on a charge
+        that has not started (Algorithm 2 offline ends its steps the same way).
+        """
+        hub = self.hub
+        with contextlib.suppress(TimeoutError):
+            await hub.until(lambda: not hub.landing_under_way(), hub.fleet.rules.landing_time_s)
 
     async def _step(self, step: int) -> None:
         hub = self.hub

@@ -369,3 +369,29 @@ def test_the_record_closes_with_a_sample_after_the_mission_ends(mavlink_fleet: F
     hub = asyncio.run(run())
     for v in vids:
         assert [s.t for s in hub.recorder.samples(v)][-2:] == [10.0, 10.3]
+
+
+def test_a_landing_under_way_holds_the_replan_until_its_window_ends(mavlink_fleet: FleetConfig):
+    """Ground rules with a 30-s landing: from a touch-down at 10 s the window runs to 40 s."""
+    from gcs_bridge.hub import Hub
+    from gcs_bridge.mqtt import NullPublisher
+    from planner.world import World
+    from vehicle_models.geo import LocalFrame
+
+    rules = mavlink_fleet.rules.model_copy(update={"landing_time_s": 30.0})
+    fleet = mavlink_fleet.model_copy(update={"rules": rules})
+    frame = LocalFrame(fleet.origin.lat, fleet.origin.lon, 0.0)
+    hub = Hub(fleet, World.from_fleet(fleet), frame, 1.0, NullPublisher())
+
+    def at(t: float) -> None:
+        hub.latest = {v.id: tel(v.id, 1010.0, 13400.0, t=t) for v in fleet.vehicles}
+
+    at(0.0)
+    hub.clock.start(hub.latest)
+    assert not hub.landing_under_way()
+    at(10.0)
+    hub.touched_down("uav1")
+    at(39.0)
+    assert hub.landing_under_way()
+    at(40.5)
+    assert not hub.landing_under_way()
