@@ -182,7 +182,7 @@ class Hub:
     def update(self, vehicle_id: str, tel: Telemetry) -> None:
         """A new snapshot: record it, track visits, publish it, wake the waiters."""
         self.latest[vehicle_id] = tel
-        t = self.clock.of(tel)
+        t = self.clock.of_position(tel)  # the record pairs a position with when it was true
         if t is not None and t >= 0.0 and tel.x is not None and tel.y is not None:
             self._track(vehicle_id, t, tel.x, tel.y, tel)
         self.poke()

@@ -60,6 +60,15 @@ class MissionClock:
             return None
         return tel.time_boot_s - offset
 
+    def of_position(self, tel: Telemetry) -> float | None:
+        """The mission time its position was measured at: a lost GLOBAL_POSITION_INT leaves
+        a position older than the clock that SYSTEM_TIME has moved on."""
+        offset = self.offsets.get(tel.vehicle_id)
+        boot = tel.position_time_s if tel.position_time_s is not None else tel.time_boot_s
+        if offset is None or boot is None:
+            return None
+        return boot - offset
+
     def now(self, latest: Mapping[str, Telemetry]) -> float:
         """The latest mission time any vehicle reported (a silent link lags behind)."""
         times = [t for t in (self.of(tel) for tel in latest.values()) if t is not None]

@@ -75,6 +75,7 @@ class Telemetry:
     vehicle_id: str
     autopilot: str = UNKNOWN.name
     time_boot_s: float | None = None  # the vehicle's clock
+    position_time_s: float | None = None  # its clock when the position below was measured
     lat: float | None = None
     lon: float | None = None
     alt: float | None = None  # metres above mean sea level
@@ -161,6 +162,7 @@ class TelemetryState:
             return None
         changes: dict[str, Any] = {
             "time_boot_s": msg.time_boot_ms / 1000.0,
+            "position_time_s": msg.time_boot_ms / 1000.0,
             "lat": lat,
             "lon": lon,
             "alt": msg.alt / 1000.0,

@@ -395,3 +395,26 @@ def test_a_landing_under_way_holds_the_replan_until_its_window_ends(mavlink_flee
     assert hub.landing_under_way()
     at(40.5)
     assert not hub.landing_under_way()
+
+
+def test_a_record_sample_is_timed_by_its_position_not_by_the_latest_clock(
+    mavlink_fleet: FleetConfig,
+):
+    """With GLOBAL_POSITION_INT lost and SYSTEM_TIME still arriving, the position in hand is
+    older than the clock: pairing it with the clock would make the record fly faster."""
+    from gcs_bridge.hub import Hub
+    from gcs_bridge.mqtt import NullPublisher
+    from planner.world import World
+    from vehicle_models.geo import LocalFrame
+
+    frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
+    hub = Hub(mavlink_fleet, World.from_fleet(mavlink_fleet), frame, 1.0, NullPublisher())
+    hub.latest = {v.id: tel(v.id, 1010.0, 13400.0, t=0.0) for v in mavlink_fleet.vehicles}
+    hub.clock.start(hub.latest)
+    stale = replace(
+        tel("uav1", 1100.0, 13400.0, air=True, t=12.0),
+        position_time_s=10.0,
+        battery=BatteryState(energy_j=900.0),
+    )
+    hub.update("uav1", stale)
+    assert [s.t for s in hub.recorder.samples("uav1")][-1] == 10.0
