@@ -57,7 +57,13 @@ from gcs_bridge.mavlink import (
     Telemetry,
     Vehicle,
 )
-from gcs_bridge.missions import MAV_CMD_NAV_LOITER_UNLIM, Leg, Rendezvous, hop_mission
+from gcs_bridge.missions import (
+    MAV_CMD_NAV_LOITER_UNLIM,
+    Leg,
+    Rendezvous,
+    VehicleMissions,
+    hop_mission,
+)
 from gcs_bridge.missions import MissionItem as PlannedItem
 
 __all__ = ["ExecutionError", "OnUpload", "UavExecutor", "VehicleExecutor", "to_wire"]
@@ -118,6 +124,14 @@ class VehicleExecutor:
             return None
         return active
 
+    def _take_new_plan(self) -> tuple[ActivePlan, VehicleMissions | None] | None:
+        """Follow a newly adopted plan: its version and start; this vehicle's missions in it."""
+        active = self._new_plan()
+        if active is None:
+            return None
+        self.version, self.t0 = active.version, active.t0
+        return active, active.missions.get(self.id)
+
     async def _retrying(self, what: str, call: Callable[[], Awaitable[T]]) -> T:
         """Run a command; on a timeout or lost link wait for the link and try again."""
         for attempt in range(1, ATTEMPTS + 1):
@@ -169,11 +183,10 @@ class UavExecutor(VehicleExecutor):
 
     def _sync(self) -> bool:
         """Take the legs of a newly adopted plan; True if our missions changed in it."""
-        active = self._new_plan()
-        if active is None:
+        new = self._take_new_plan()
+        if new is None:
             return False
-        self.version, self.t0 = active.version, active.t0
-        vm = active.missions.get(self.id)
+        active, vm = new
         self.legs = list(vm.legs) if vm is not None else []
         return self.id in active.changed
 

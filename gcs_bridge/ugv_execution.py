@@ -38,11 +38,10 @@ class UgvExecutor(VehicleExecutor):
         self._skipped: set[str] = set()  # departing UAVs it has stopped waiting for
 
     def _sync(self) -> bool:
-        active = self._new_plan()
-        if active is None:
+        new = self._take_new_plan()
+        if new is None:
             return False
-        self.version, self.t0 = active.version, active.t0
-        vm = active.missions.get(self.id)
+        active, vm = new
         changed = self.id in active.changed or not self.items
         if vm is not None and vm.legs and changed:
             self.items, self.holds, self.released = vm.legs[0].items, vm.holds, set()
