@@ -147,6 +147,35 @@ async def live_hub(fleet: FleetConfig) -> AsyncIterator[tuple[Hub, dict[str, Veh
             await asyncio.gather(*tasks, return_exceptions=True)
 
 
+@contextlib.asynccontextmanager
+async def executing(
+    hub: Hub,
+    vehicles: dict[str, Vehicle],
+    plan: Plan,
+    ids: tuple[str, ...] = ("uav1", "uav2", "ugv1"),
+) -> AsyncIterator[tuple[list[asyncio.Task[None]], list[str]]]:
+    """The executors of `ids` flying `plan` (adopted as version 1): their tasks and the vehicles
+    that got uploads. On leaving they are stopped, and none of them may have failed."""
+    missions = plan_to_missions(plan, hub.fleet, hub.frame, world=hub.world)
+    uploads: list[str] = []
+
+    def executor(vid: str) -> UavExecutor | UgvExecutor:
+        cls = UavExecutor if hub.types[vid] == "uav" else UgvExecutor
+        return cls(hub, vehicles[vid], lambda v, items: uploads.append(v))
+
+    executors = [executor(vid) for vid in ids]
+    hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
+    tasks = [asyncio.create_task(e.run()) for e in executors]
+    try:
+        yield tasks, uploads
+    finally:
+        for task in tasks:
+            task.cancel()
+        results = await asyncio.gather(*tasks, return_exceptions=True)
+    errors = [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
+    assert not errors, errors
+
+
 def test_to_wire_keeps_every_field(mavlink_fleet: FleetConfig):
     """Planned items become the MAVLink layer's items with the same command, frame and values."""
     frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
@@ -165,25 +194,10 @@ async def test_uav_lands_on_the_parked_ugv_which_waits_for_it(mavlink_fleet: Fle
     fleet = mavlink_fleet
     plan = rendezvous_plan(fleet)
     async with live_hub(fleet) as (hub, vehicles, mock):
-        missions = plan_to_missions(plan, fleet, hub.frame, world=hub.world)
-        uploads: list[str] = []
-        executors = [
-            UavExecutor(hub, vehicles["uav1"], lambda vid, items: uploads.append(vid)),
-            UavExecutor(hub, vehicles["uav2"], lambda vid, items: uploads.append(vid)),
-            UgvExecutor(hub, vehicles["ugv1"], lambda vid, items: uploads.append(vid)),
-        ]
-        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
-        tasks = [asyncio.create_task(e.run()) for e in executors]
         released: list[float] = []
-        try:
+        async with executing(hub, vehicles, plan) as (tasks, uploads):
             await hub.until(lambda: hub.phase("ugv1") == "parked (end)" or _failed(tasks), 1500.0)
             released.append(hub.now())
-        finally:
-            for task in tasks:
-                task.cancel()
-            results = await asyncio.gather(*tasks, return_exceptions=True)
-        errors = [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
-        assert not errors, errors
         world = mock.world
         # The mock's own view: uav1 sits on the UGV's pad, the UGV is at P.
         assert world.vehicles["uav1"].docked_on == "ugv1"
@@ -207,24 +221,9 @@ async def fly_plan(fleet: FleetConfig, plan: Plan) -> tuple[Hub, MockFleet, list
     Returns the hub, the mock, the vehicles that got uploads, and the UGV's release time.
     """
     async with live_hub(fleet) as (hub, vehicles, mock):
-        missions = plan_to_missions(plan, fleet, hub.frame, world=hub.world)
-        uploads: list[str] = []
-        executors = [
-            UavExecutor(hub, vehicles["uav1"], lambda vid, items: uploads.append(vid)),
-            UavExecutor(hub, vehicles["uav2"], lambda vid, items: uploads.append(vid)),
-            UgvExecutor(hub, vehicles["ugv1"], lambda vid, items: uploads.append(vid)),
-        ]
-        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
-        tasks = [asyncio.create_task(e.run()) for e in executors]
-        try:
+        async with executing(hub, vehicles, plan) as (tasks, uploads):
             await hub.until(lambda: hub.phase("ugv1") == "parked (end)" or _failed(tasks), 1500.0)
             released = hub.now()
-        finally:
-            for task in tasks:
-                task.cancel()
-            results = await asyncio.gather(*tasks, return_exceptions=True)
-        errors = [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
-        assert not errors, errors
         return hub, mock, sorted(uploads), released
 
 
@@ -360,24 +359,10 @@ async def test_a_leg_planned_from_a_ugv_the_uav_is_not_on_is_not_flown(
     )
     async with live_hub(fleet) as (hub, vehicles, mock):
         assert hub.placement("uav1").host == "B"  # where the mock seats it at the start
-        missions = plan_to_missions(plan, fleet, hub.frame, world=hub.world)
-        uploads: list[str] = []
-        executors = [
-            UavExecutor(hub, vehicles["uav1"], lambda vid, items: uploads.append(vid)),
-            UgvExecutor(hub, vehicles["ugv1"], lambda vid, items: uploads.append(vid)),
-        ]
-        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
-        tasks = [asyncio.create_task(e.run()) for e in executors]
-        try:
+        async with executing(hub, vehicles, plan, ("uav1", "ugv1")) as (tasks, uploads):
             await hub.until(lambda: hub.replan_requested or _failed(tasks), 600.0)
             asked_at = hub.now()
             await hub.until(lambda: hub.phase("ugv1") == "parked (end)" or _failed(tasks), 900)
-        finally:
-            for task in tasks:
-                task.cancel()
-            results = await asyncio.gather(*tasks, return_exceptions=True)
-        errors = [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
-        assert not errors, errors
         assert asked_at >= 300.0  # when the UGV held for the take-off at P
         assert uploads == ["ugv1"] and not hub.airborne("uav1")
         assert mock.world.vehicles["uav1"].site == "depot:B"
@@ -410,22 +395,11 @@ async def test_single_pad_rules_keep_two_take_offs_from_one_depot_apart(
     plan = Plan("arl-corridor", fleet.origin.lat, fleet.origin.lon, (TaskSitePoint("P", *P),),
                 (trip("uav1", 6.0), trip("uav2", 6.5), ugv), 400.0, 106.0)  # fmt: skip
     async with live_hub(fleet) as (hub, vehicles, _):
-        missions = plan_to_missions(plan, fleet, hub.frame, world=hub.world)
-        executors = [
-            UavExecutor(hub, vehicles[u], lambda vid, items: None) for u in ("uav1", "uav2")
-        ]
-        hub.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
-        tasks = [asyncio.create_task(e.run()) for e in executors]
-        try:
+        async with executing(hub, vehicles, plan, ("uav1", "uav2")) as (tasks, _uploads):
             await hub.until(
                 lambda: all(hub.phase(u) == "done" for u in ("uav1", "uav2")) or _failed(tasks),
                 1500.0,
             )
-        finally:
-            for task in tasks:
-                task.cancel()
-            results = await asyncio.gather(*tasks, return_exceptions=True)
-        assert not [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
         first_air = {
             u: min(s.t for s in hub.recorder.samples(u) if s.mode in ("move", "hover"))
             for u in ("uav1", "uav2")
