@@ -74,8 +74,8 @@ from gcs_bridge.live import StepRequest, plan_step, warm_up
 from gcs_bridge.mavlink import DEFAULT_RATES_HZ, Telemetry, Vehicle, open_vehicle
 from gcs_bridge.missions import plan_to_missions
 from gcs_bridge.mockproc import parse_startup_line, terminate
-from planner.problem import PlanningProblem
-from planner.world import World
+from planner.model.problem import PlanningProblem
+from planner.model.world import World
 from vehicle_models.fleet import FleetConfig, load_fleet, parse_fleet
 from vehicle_models.geo import LocalFrame
 

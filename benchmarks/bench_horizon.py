@@ -28,12 +28,13 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from planner.horizon import shrinking_horizon
-from planner.iterative import iterative_plan, make_solvers
-from planner.problem import PlanningProblem
-from planner.solvers import Budget
-from planner.transition import SystemState
-from planner.verify import verify
+from planner.anytime.horizon import shrinking_horizon
+from planner.anytime.iterative import iterative_plan
+from planner.continuous.verify import verify
+from planner.model.problem import PlanningProblem
+from planner.model.transition import SystemState
+from planner.solvers.api import Budget
+from planner.solvers.registry import make_solvers
 from vehicle_models.fleet import load_fleet
 
 TOLERANCE_S = 0.5  # a step's planning may end this much after its budget

@@ -16,10 +16,11 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from planner.greedy import construct_candidates
-from planner.problem import PlanningProblem
-from planner.sampling import build_sampled_system
-from planner.solvers import Budget, TdoSolver
+from planner.discrete.construction import construct_candidates
+from planner.discrete.system import build_sampled_system
+from planner.model.problem import PlanningProblem
+from planner.solvers.api import Budget
+from planner.solvers.tdo import TdoSolver
 from vehicle_models.fleet import load_fleet
 
 

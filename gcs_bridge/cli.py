@@ -27,13 +27,14 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from planner.errors import InfeasibleError, PlanningError, SolverTimeout, VerificationFailed
-from planner.iterative import IterativeResult, UnknownSolver, iterative_plan, make_solvers
-from planner.plan import Plan
-from planner.problem import PlanningProblem
-from planner.sampling import build_sampled_system
-from planner.solvers import Budget
-from planner.verify import VerificationReport, verify
+from planner.anytime.iterative import IterativeResult, iterative_plan
+from planner.continuous.verify import VerificationReport, verify
+from planner.discrete.system import build_sampled_system
+from planner.model.errors import InfeasibleError, PlanningError, SolverTimeout, VerificationFailed
+from planner.model.plan import Plan
+from planner.model.problem import PlanningProblem
+from planner.solvers.api import Budget
+from planner.solvers.registry import UnknownSolver, make_solvers
 from vehicle_models.fleet import FleetConfig, FleetConfigError, load_fleet
 
 __all__ = ["main"]
@@ -268,7 +269,7 @@ def _run_live(args: argparse.Namespace, fleet: FleetConfig, console: Console, er
 def _run_simulate(args: argparse.Namespace, fleet: FleetConfig, console: Console) -> int:
     from rich.progress import Progress
 
-    from planner.horizon import StepRecord, shrinking_horizon
+    from planner.anytime.horizon import StepRecord, shrinking_horizon
 
     names = args.solvers.split(",") if args.solvers else list(fleet.planner.solvers)
     try:

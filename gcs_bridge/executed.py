@@ -32,9 +32,9 @@ from collections.abc import Iterable, Sequence
 from dataclasses import replace
 
 from gcs_bridge.timeline import MERGE_S, Limits, ModeHint, Sample, build_timeline
-from planner.implementation import segments_of
-from planner.plan import Breakpoint, Mode, Plan, SolverRecord, TaskSitePoint, VehiclePlan
-from planner.world import RoadNetwork
+from planner.continuous.implementation import segments_of
+from planner.model.plan import Breakpoint, Mode, Plan, SolverRecord, TaskSitePoint, VehiclePlan
+from planner.model.world import RoadNetwork
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame
 from vehicle_models.power import UavPowerCurve

@@ -32,8 +32,8 @@ from gcs_bridge.livestate import (
 from gcs_bridge.mavlink import LandedState, Telemetry
 from gcs_bridge.missions import Hold, VehicleMissions
 from gcs_bridge.mqtt import Publisher
-from planner.plan import Plan
-from planner.world import World
+from planner.model.plan import Plan
+from planner.model.world import World
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame
 

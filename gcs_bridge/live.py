@@ -41,13 +41,14 @@ from dataclasses import dataclass, replace
 from gcs_bridge.hub import ActivePlan, Hub
 from gcs_bridge.livestate import system_state
 from gcs_bridge.missions import Hold, VehicleMissions, missions_changed, plan_to_missions
-from planner.errors import PlanningError
-from planner.horizon import shift_plan
-from planner.implementation import AIRBORNE_MODES, GROUND_MODES, Simulation, simulate
-from planner.iterative import SolverNeeds, iterative_plan, make_solvers
-from planner.plan import Plan, SolverRecord
-from planner.problem import PlanningProblem
-from planner.solvers import Budget, verified
+from planner.anytime.horizon import shift_plan
+from planner.anytime.iterative import SolverNeeds, iterative_plan
+from planner.continuous.implementation import AIRBORNE_MODES, GROUND_MODES, Simulation, simulate
+from planner.model.errors import PlanningError
+from planner.model.plan import Plan, SolverRecord
+from planner.model.problem import PlanningProblem
+from planner.solvers.api import Budget, verified
+from planner.solvers.registry import make_solvers
 from vehicle_models.fleet import FleetConfig
 
 __all__ = [

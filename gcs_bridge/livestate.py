@@ -17,8 +17,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 from gcs_bridge.mavlink import LandedState, Telemetry
-from planner.plan import TaskSitePoint
-from planner.transition import SystemState, VehicleState
+from planner.model.plan import TaskSitePoint
+from planner.model.transition import SystemState, VehicleState
 from vehicle_models.fleet import FleetConfig
 
 __all__ = [

@@ -47,9 +47,9 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import astuple, dataclass, field, replace
 from typing import Any, Literal
 
-from planner.implementation import AIRBORNE_MODES, Segment, Simulation, simulate
-from planner.plan import Plan, VehiclePlan
-from planner.world import World
+from planner.continuous.implementation import AIRBORNE_MODES, Segment, Simulation, simulate
+from planner.model.plan import Plan, VehiclePlan
+from planner.model.world import World
 from vehicle_models.fleet import FleetConfig, Vehicle
 from vehicle_models.geo import LocalFrame
 

@@ -16,10 +16,10 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter
 
-from planner.implementation import AIRBORNE_MODES, segments_of, simulate
-from planner.plan import Plan, VehiclePlan
-from planner.verify import VerificationReport
-from planner.world import World
+from planner.continuous.implementation import AIRBORNE_MODES, segments_of, simulate
+from planner.continuous.verify import VerificationReport
+from planner.model.plan import Plan, VehiclePlan
+from planner.model.world import World
 from vehicle_models.fleet import FleetConfig
 
 __all__ = ["plot_energy", "plot_plan"]

@@ -27,9 +27,9 @@ from gcs_bridge.executed import ExecutedRecorder
 from gcs_bridge.missions import MissionItem
 from gcs_bridge.plot import plot_plan
 from gcs_bridge.wpl import Home, to_wpl
-from planner.plan import Plan
-from planner.verify import VerificationReport
-from planner.world import World
+from planner.continuous.verify import VerificationReport
+from planner.model.plan import Plan
+from planner.model.world import World
 from vehicle_models.fleet import FleetConfig
 
 __all__ = ["RecordsDir", "RunSummary"]

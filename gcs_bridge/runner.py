@@ -41,12 +41,12 @@ from gcs_bridge.mqtt import MqttPublisher, NullPublisher, Publisher
 from gcs_bridge.records import RecordsDir, RunSummary
 from gcs_bridge.ugv_execution import UgvExecutor
 from gcs_bridge.view import LiveView
-from planner.errors import PlanningError
-from planner.implementation import simulate
-from planner.plan import Plan
-from planner.problem import PlanningProblem
-from planner.verify import verify
-from planner.world import World
+from planner.continuous.implementation import simulate
+from planner.continuous.verify import verify
+from planner.model.errors import PlanningError
+from planner.model.plan import Plan
+from planner.model.problem import PlanningProblem
+from planner.model.world import World
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame
 

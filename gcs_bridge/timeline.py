@@ -76,7 +76,7 @@ from typing import Literal
 
 import numpy as np
 
-from planner.plan import Breakpoint, Mode
+from planner.model.plan import Breakpoint, Mode
 
 __all__ = ["MERGE_S", "Limits", "ModeHint", "RideAt", "Sample", "build_timeline"]
 

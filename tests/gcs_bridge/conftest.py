@@ -12,15 +12,15 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections.abc import AsyncIterator, Callable
-from pathlib import Path
 from typing import Any
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from tests.paths import CONFIGS
 from vehicle_models.fleet import FleetConfig, load_fleet
 
-FLEET_FILE = Path(__file__).resolve().parents[2] / "configs" / "fleet.yaml"
+FLEET_FILE = CONFIGS / "fleet.yaml"
 M = mavlink
 
 Handler = Callable[["FakeVehicle", Any], None]

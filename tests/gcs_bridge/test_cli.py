@@ -3,17 +3,15 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import yaml
 
-from planner.plan import Plan
-from planner.verify import verify
-from planner.world import World
+from planner.continuous.verify import verify
+from planner.model.plan import Plan
+from planner.model.world import World
+from tests.paths import ROOT
 from tests.planner.scenarios import unreachable_doc
 from vehicle_models.fleet import load_fleet
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def run(*args, cwd=None):

@@ -21,16 +21,16 @@ import pytest
 from pymavlink import mavutil
 
 from gcs_bridge.runner import BridgeOptions, RunOutcome, run_bridge
-from planner.plan import Plan
-from planner.verify import verify
-from planner.world import World
+from planner.continuous.verify import verify
+from planner.model.plan import Plan
+from planner.model.world import World
 from sitl_mock import MockFleet
 from sitl_mock.faults import FaultConfig
 from tests.gcs_bridge.mosquitto import Mosquitto, mosquitto  # noqa: F401
+from tests.paths import ROOT
 from vehicle_models.fleet import FleetConfig, load_fleet
 from vehicle_models.geo import LocalFrame
 
-ROOT = Path(__file__).resolve().parents[2]
 FLEET = ROOT / "configs" / "fleet.yaml"
 STRICT = ROOT / "configs" / "arl-strict.yaml"
 MAV_LANDED_STATE_ON_GROUND = 1

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,14 +11,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gcs_bridge.executed import ExecutedRecorder, ModeHint
-from planner.implementation import segments_of, simulate
-from planner.plan import Plan, TaskSitePoint
-from planner.verify import ViolationKind, verify
-from planner.world import World
+from planner.continuous.implementation import segments_of, simulate
+from planner.continuous.verify import ViolationKind, verify
+from planner.model.plan import Plan, TaskSitePoint
+from planner.model.world import World
+from tests.paths import DATA
 from vehicle_models.fleet import FleetConfig, load_fleet
 from vehicle_models.geo import LocalFrame
 
-DATA = Path(__file__).resolve().parents[1] / "planner" / "data"
 TOL_M = 5.0
 Track = list[tuple[float, float, float, ModeHint]]
 

@@ -15,21 +15,20 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gcs_bridge.executed import ExecutedRecorder, ModeHint
-from planner.implementation import Simulation, segments_of, simulate
-from planner.plan import Plan
-from planner.verify import ViolationKind, verify
-from planner.world import World as PlanWorld
+from planner.continuous.implementation import Simulation, segments_of, simulate
+from planner.continuous.verify import ViolationKind, verify
+from planner.model.plan import Plan
+from planner.model.world import World as PlanWorld
 from sitl_mock import World
+from tests.paths import DATA
 from vehicle_models.fleet import FleetConfig, load_fleet
 from vehicle_models.geo import LocalFrame
 
-DATA = Path(__file__).resolve().parents[1] / "planner" / "data"
 DT = 0.05
 HJ = 100.0
 Noise = Callable[[str, float, bool], tuple[float, float]]

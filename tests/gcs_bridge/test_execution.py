@@ -17,10 +17,10 @@ from gcs_bridge.mavlink import Vehicle, open_vehicle
 from gcs_bridge.missions import MAV_CMD_NAV_LOITER_UNLIM, plan_to_missions
 from gcs_bridge.mqtt import NullPublisher
 from gcs_bridge.ugv_execution import UgvExecutor
-from planner.implementation import simulate
-from planner.plan import Breakpoint, Plan, TaskSitePoint, VehiclePlan
-from planner.verify import verify
-from planner.world import World
+from planner.continuous.implementation import simulate
+from planner.continuous.verify import verify
+from planner.model.plan import Breakpoint, Plan, TaskSitePoint, VehiclePlan
+from planner.model.world import World
 from sitl_mock import MockFleet
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame

@@ -4,18 +4,16 @@ from __future__ import annotations
 
 import asyncio
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import pytest
 import yaml
 
 from gcs_bridge.live import LiveLoop, StepRequest, plan_step
-from planner.iterative import SolverNeeds
-from planner.plan import Plan
-from planner.problem import PlanningProblem
+from planner.anytime.iterative import SolverNeeds
+from planner.model.plan import Plan
+from planner.model.problem import PlanningProblem
+from tests.paths import DATA
 from vehicle_models.fleet import parse_fleet
-
-DATA = Path(__file__).parents[1] / "planner" / "data"
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,6 @@ import math
 import subprocess
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 
@@ -26,16 +25,17 @@ from gcs_bridge.missions import (
     missions_changed,
     plan_to_missions,
 )
-from planner.implementation import simulate
-from planner.iterative import iterative_plan, make_solvers
-from planner.plan import Breakpoint, Mode, Plan, VehiclePlan
-from planner.problem import PlanningProblem
-from planner.solvers import Budget
-from planner.world import World
+from planner.anytime.iterative import iterative_plan
+from planner.continuous.implementation import simulate
+from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan
+from planner.model.problem import PlanningProblem
+from planner.model.world import World
+from planner.solvers.api import Budget
+from planner.solvers.registry import make_solvers
+from tests.paths import ROOT
 from vehicle_models.fleet import FleetConfig, load_fleet
 from vehicle_models.geo import LocalFrame
 
-ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ROOT / "configs"
 NAV = {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_LOITER_UNLIM, MAV_CMD_NAV_TAKEOFF}
 B = (1010.0, 13400.0)  # depot B of configs/fleet.yaml

@@ -17,8 +17,8 @@ import pytest
 
 from gcs_bridge.mqtt import MqttPublisher, NullPublisher, Publisher, parse_broker_url
 from tests.gcs_bridge.mosquitto import Mosquitto, free_port, mosquitto
+from tests.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 WAIT_S = 10.0
 
 

@@ -10,12 +10,12 @@ import pytest
 from matplotlib.image import imread
 
 from gcs_bridge.plot import plot_energy, plot_plan
-from planner.plan import Breakpoint, Mode, Plan, VehiclePlan
-from planner.verify import verify
-from planner.world import World
+from planner.continuous.verify import verify
+from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan
+from planner.model.world import World
+from tests.paths import CONFIGS
 from vehicle_models.fleet import FleetConfig, load_fleet
 
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 B = (1010.0, 13400.0)
 ROAD_B1 = (1360.0, 12250.0)

@@ -11,12 +11,12 @@ from gcs_bridge.executed import ExecutedRecorder
 from gcs_bridge.missions import plan_to_missions
 from gcs_bridge.records import RecordsDir, RunSummary
 from gcs_bridge.wpl import from_wpl
-from planner.plan import Plan
-from planner.world import World
+from planner.model.plan import Plan
+from planner.model.world import World
+from tests.paths import DATA
 from vehicle_models.fleet import FleetConfig, load_fleet
 from vehicle_models.geo import LocalFrame
 
-DATA = Path(__file__).resolve().parents[1] / "planner" / "data"
 HOME = (39.5, -76.7, 0.0)
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

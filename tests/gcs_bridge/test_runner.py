@@ -14,10 +14,9 @@ from gcs_bridge.livestate import MissionClock, SiteTracker, place_of, system_sta
 from gcs_bridge.mavlink import BatteryState, LandedState, Telemetry
 from gcs_bridge.mockproc import MockProcess, parse_startup_line
 from gcs_bridge.runner import DEFAULT_MOCK_SPEEDUP, BridgeOptions, resolve_speedup
-from planner.plan import TaskSitePoint
+from planner.model.plan import TaskSitePoint
+from tests.paths import ROOT
 from vehicle_models.fleet import FleetConfig, load_fleet
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def tel(vid: str, x: float, y: float, *, air: bool = False, t: float = 10.0) -> Telemetry:
@@ -277,8 +276,8 @@ def test_an_incumbent_with_a_uav_on_a_ugv_it_is_not_on_is_stale(
     from gcs_bridge.hub import Hub
     from gcs_bridge.live import stale_hosts
     from gcs_bridge.mqtt import NullPublisher
-    from planner.plan import Breakpoint, Plan, VehiclePlan
-    from planner.world import World
+    from planner.model.plan import Breakpoint, Plan, VehiclePlan
+    from planner.model.world import World
     from vehicle_models.geo import LocalFrame
 
     b, p = (1010.0, 13400.0), (1360.0, 12250.0)
@@ -309,8 +308,8 @@ def test_an_incumbent_flying_a_uav_from_a_ugv_it_never_boarded_is_stale(
     from gcs_bridge.hub import Hub
     from gcs_bridge.live import stale_hosts
     from gcs_bridge.mqtt import NullPublisher
-    from planner.plan import Breakpoint, Plan, VehiclePlan
-    from planner.world import World
+    from planner.model.plan import Breakpoint, Plan, VehiclePlan
+    from planner.model.world import World
     from vehicle_models.geo import LocalFrame
 
     b, p = (1010.0, 13400.0), (1360.0, 12250.0)
@@ -342,7 +341,7 @@ def test_the_record_closes_with_a_sample_after_the_mission_ends(mavlink_fleet: F
 
     from gcs_bridge.hub import Hub
     from gcs_bridge.mqtt import NullPublisher
-    from planner.world import World
+    from planner.model.world import World
     from vehicle_models.geo import LocalFrame
 
     frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
@@ -375,7 +374,7 @@ def test_a_landing_under_way_holds_the_replan_until_its_window_ends(mavlink_flee
     """Ground rules with a 30-s landing: from a touch-down at 10 s the window runs to 40 s."""
     from gcs_bridge.hub import Hub
     from gcs_bridge.mqtt import NullPublisher
-    from planner.world import World
+    from planner.model.world import World
     from vehicle_models.geo import LocalFrame
 
     rules = mavlink_fleet.rules.model_copy(update={"landing_time_s": 30.0})
@@ -404,7 +403,7 @@ def test_a_record_sample_is_timed_by_its_position_not_by_the_latest_clock(
     older than the clock: pairing it with the clock would make the record fly faster."""
     from gcs_bridge.hub import Hub
     from gcs_bridge.mqtt import NullPublisher
-    from planner.world import World
+    from planner.model.world import World
     from vehicle_models.geo import LocalFrame
 
     frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)

@@ -20,11 +20,11 @@ from gcs_bridge.missions import (
     plan_to_missions,
 )
 from gcs_bridge.wpl import HEADER, WplFormatError, from_wpl, to_wpl
-from planner.plan import Plan
+from planner.model.plan import Plan
+from tests.paths import DATA
 from vehicle_models.fleet import load_fleet
 from vehicle_models.geo import LocalFrame
 
-DATA = Path(__file__).resolve().parents[1] / "planner" / "data"
 HOME = (39.5, -76.7, 123.25)
 REL = MAV_FRAME_GLOBAL_RELATIVE_ALT
 ITEMS = (

@@ -14,12 +14,12 @@ import pytest
 import yaml
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from tests.paths import ROOT
 from tests.sitl_mock.conftest import GCS_COMPID, GCS_SYSID, mav_client
 
 pytestmark = pytest.mark.timeout(60)
 
-REPO = Path(__file__).resolve().parents[2]
-FLEET = REPO / "configs" / "fleet.yaml"
+FLEET = ROOT / "configs" / "fleet.yaml"
 
 
 def command() -> list[str]:

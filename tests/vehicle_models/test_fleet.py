@@ -1,13 +1,10 @@
 """Fleet files: the shipped scenarios load, broken ones give one line naming the field."""
 
-from pathlib import Path
-
 import pytest
 import yaml
 
+from tests.paths import ROOT
 from vehicle_models.fleet import FleetConfigError, load_fleet, parse_fleet
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,204 @@
+"""Trajectories of the sampled system S_d, and the transition relation T_d they must follow.
+
+A discrete trajectory gives, at every step boundary k = 0..K, each vehicle's
+node and energy level and the action it takes during step k. `transition_errors`
+decides membership of T_d independently of any solver's encoding, so a
+solver's output can be checked, and tests can generate trajectories of S_d.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from planner.discrete.system import SampledSystem
+
+__all__ = [
+    "DiscreteTrajectory",
+    "UavAction",
+    "UavStep",
+    "UgvStep",
+    "airborne",
+    "on_ground",
+    "start_takeoff_cost",
+    "transition_errors",
+]
+
+
+class UavAction(Enum):
+    FLY = "fly"  # to another node within reach, cost by flight class
+    SWEEP = "sweep"  # along the road to another road node, passing the sites between
+    STAY = "stay"  # at a depot: charge on a pad; elsewhere: landed (if allowed) or hover
+    DOCK = "dock"  # on a UGV for the whole step: rides along and charges
+
+
+@dataclass(frozen=True, slots=True)
+class UavStep:
+    node: int  # index in P_a
+    level: int
+    action: UavAction | None  # during the step that starts here; None at the last boundary
+    host: str | None = None  # the UGV, for DOCK
+
+
+@dataclass(frozen=True, slots=True)
+class UgvStep:
+    node: int  # index in P_g
+    level: int
+    moving: bool  # during the step that starts here
+
+
+@dataclass(frozen=True)
+class DiscreteTrajectory:
+    system: SampledSystem
+    horizon: int  # K: the number of steps
+    uav: dict[str, tuple[UavStep, ...]]  # K + 1 entries each
+    ugv: dict[str, tuple[UgvStep, ...]]
+
+    def visited_sites(self) -> dict[str, int]:
+        """Task site id -> first step at which a vehicle stands on it (key state classes)."""
+        s = self.system
+        out: dict[str, int] = {}
+        swept: dict[str, int] = {}
+        for uid, steps in self.uav.items():
+            for k, st in enumerate(steps[:-1]):
+                if st.action is UavAction.SWEEP:
+                    sw = s.sweep(uid, st.node, steps[k + 1].node)
+                    for site in sw.covers if sw is not None else ():
+                        swept[site] = min(swept.get(site, k + 1), k + 1)
+        for site, node in s.site_node.items():
+            road = s.site_road_node.get(site)
+            for k in range(self.horizon + 1):
+                if any(steps[k].node == node for steps in self.uav.values()) or (
+                    road is not None and any(steps[k].node == road for steps in self.ugv.values())
+                ):
+                    out[site] = k
+                    break
+            if site in swept and swept[site] < out.get(site, self.horizon + 1):
+                out[site] = swept[site]
+        return out
+
+
+def _depot_at(system: SampledSystem, node: int) -> str | None:
+    for depot, n in system.depot_node.items():
+        if n == node:
+            return depot
+    return None
+
+
+def on_ground(system: SampledSystem, step: UavStep) -> bool:
+    """A step spent on the ground: docked, on a depot, or landed off-pad where allowed."""
+    if step.action is UavAction.DOCK:
+        return True
+    if step.action is UavAction.STAY:
+        return _depot_at(system, step.node) is not None or system.problem.rules.off_pad_landing
+    return False
+
+
+def airborne(system: SampledSystem, step: UavStep) -> bool:
+    """A step in the air: a flight, a sweep, or a hover."""
+    return step.action is not None and not on_ground(system, step)
+
+
+def start_takeoff_cost(system: SampledSystem, uav: str) -> int:
+    """Levels a UAV on the ground at the start pays if it flies in step 0.
+
+    The paper's T_d starts every vehicle in x_0 and charges no take-off there; the
+    continuous model (ground rules) makes a UAV standing on a pad at t = 0 stand its
+    take-off window and pay its energy before it flies, so step 0's flight pays it.
+    """
+    if system.problem.start.vehicle(uav).airborne:
+        return 0
+    return system.uav_levels[uav].takeoff_cost
+
+
+def transition_errors(traj: DiscreteTrajectory) -> list[str]:
+    """Every way `traj` leaves T_d (empty: it is an execution trajectory of S_d)."""
+    s = traj.system
+    errors: list[str] = []
+    k_max = traj.horizon
+    problem = s.problem
+    charging_depots = {d.id for d in problem.world.depots if d.charges_uavs}
+    for uid, steps in traj.uav.items():
+        lv = s.uav_levels[uid]
+        if len(steps) != k_max + 1:
+            errors.append(f"{uid}: {len(steps)} boundaries for {k_max} steps")
+            continue
+        if steps[0].node != s.start_node[uid] or steps[0].level > lv.start:
+            errors.append(f"{uid}: does not start at its start node/level")
+        for k in range(k_max):
+            a, b = steps[k], steps[k + 1]
+            # A ground step that the next step takes off from pays the take-off (its last
+            # seconds in the continuous model).
+            takeoff = lv.takeoff_cost if on_ground(s, a) and airborne(s, b) else 0
+            lift = start_takeoff_cost(s, uid) if k == 0 else 0  # paid by step 0's flight
+            if b.level < lv.reserve or b.level > lv.levels:
+                errors.append(
+                    f"{uid} step {k}: level {b.level} outside [{lv.reserve}, {lv.levels}]"
+                )
+            if a.action is UavAction.FLY:
+                if b.node not in s.uav_neighbours[uid][a.node]:
+                    errors.append(f"{uid} step {k}: {a.node}->{b.node} is not a neighbour")
+                    continue
+                cost = lv.class_cost[s.uav_class_of(uid, a.node, b.node)] + lift
+                if b.level > a.level - cost:
+                    errors.append(
+                        f"{uid} step {k}: flight costs {cost}, level {a.level}->{b.level}"
+                    )
+            elif a.action is UavAction.SWEEP:
+                sw = s.sweep(uid, a.node, b.node)
+                if sw is None:
+                    errors.append(f"{uid} step {k}: {a.node}->{b.node} is not a road sweep")
+                    continue
+                cost = lv.class_cost[s.uav_class_of_distance(uid, sw.length_m)] + lift
+                if b.level > a.level - cost:
+                    errors.append(f"{uid} step {k}: sweep costs {cost}, level {a.level}->{b.level}")
+            elif a.action is UavAction.STAY:
+                if b.node != a.node:
+                    errors.append(f"{uid} step {k}: moved while staying")
+                depot = _depot_at(s, a.node)
+                if depot in charging_depots:
+                    limit = lv.charged(a.level)
+                elif depot is not None:
+                    limit = a.level
+                else:
+                    limit = a.level - lv.landed_cost
+                if b.level > limit - takeoff:
+                    errors.append(f"{uid} step {k}: level {a.level}->{b.level} while staying")
+            elif a.action is UavAction.DOCK:
+                host = traj.ugv.get(a.host or "")
+                if host is None:
+                    errors.append(f"{uid} step {k}: docked on unknown host {a.host}")
+                    continue
+                if s.ugv_to_uav[host[k].node] != a.node or s.ugv_to_uav[host[k + 1].node] != b.node:
+                    errors.append(f"{uid} step {k}: not with its host {a.host}")
+                if b.level > lv.charged(a.level) - takeoff:
+                    errors.append(f"{uid} step {k}: gained more than a charging step")
+            else:
+                errors.append(f"{uid} step {k}: no action")
+    for gid, steps in traj.ugv.items():
+        lv_g = s.ugv_levels[gid]
+        if len(steps) != k_max + 1:
+            errors.append(f"{gid}: {len(steps)} boundaries for {k_max} steps")
+            continue
+        if steps[0].node != s.start_node[gid] or steps[0].level > lv_g.start:
+            errors.append(f"{gid}: does not start at its start node/level")
+        for k in range(k_max):
+            a, b = steps[k], steps[k + 1]
+            charging = sum(
+                1 for u in traj.uav.values() if u[k].action is UavAction.DOCK and u[k].host == gid
+            )
+            if charging > s.problem.agent(gid).ugv.pads:  # type: ignore[union-attr]
+                errors.append(f"{gid} step {k}: {charging} UAVs on its pads")
+            pay = charging * lv_g.pay_per_charge
+            if a.moving:
+                cost = s.ugv_edge_cost[gid].get((a.node, b.node))
+                if cost is None:
+                    errors.append(f"{gid} step {k}: {a.node}->{b.node} is not a road neighbour")
+                    continue
+            else:
+                cost = lv_g.wait_cost
+                if b.node != a.node:
+                    errors.append(f"{gid} step {k}: moved while waiting")
+            if b.level > a.level - cost - pay or b.level < lv_g.reserve:
+                errors.append(f"{gid} step {k}: level {a.level}->{b.level} (cost {cost}+{pay})")
+    return errors

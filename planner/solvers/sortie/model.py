@@ -1,0 +1,144 @@
+"""Candidates (routes) and what decoding makes of them, plus the geometry they share."""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from planner.model.plan import Mode
+
+__all__ = ["BREAK", "Decoded", "Haven", "Launch", "Routes", "UavDecoded", "UavState", "UgvTrack"]
+
+XY = tuple[float, float]
+BREAK = -1  # in a UAV's route: recharge between the sites before and after
+SPEED_MARGIN_MPS = 0.02  # plan times are rounded to 1 ms
+ENERGY_MARGIN = 0.002  # of a UAV's capacity, kept back from every sortie
+UGV_SPEED_MARGIN_MPS = 0.01
+TIE_WEIGHT = 0.01  # of the sum of finish times, in the search cost
+
+
+@dataclass(frozen=True)
+class Routes:
+    """One candidate: every vehicle's ordered task-site indices (UAVs with BREAKs)."""
+
+    routes: tuple[tuple[int, ...], ...]  # in the decoder's vehicle order
+
+    def with_route(self, i: int, route: Sequence[int]) -> Routes:
+        r = list(self.routes)
+        r[i] = tuple(route)
+        return Routes(tuple(r))
+
+
+@dataclass
+class UgvTrack:
+    """A decoded UGV trajectory: breakpoints (t, x, y), stationary after the last."""
+
+    id: str
+    ts: list[float]
+    ps: list[XY]
+    visits: dict[int, float]  # site index -> first time within the visit radius
+    last_site_t: float
+    drive_j: float
+
+    def pos(self, t: float) -> XY:
+        i = bisect.bisect_right(self.ts, t) - 1
+        if i < 0:
+            return self.ps[0]
+        if i >= len(self.ts) - 1:
+            return self.ps[-1]
+        t0, t1 = self.ts[i], self.ts[i + 1]
+        s = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+        (x0, y0), (x1, y1) = self.ps[i], self.ps[i + 1]
+        return (x0 + s * (x1 - x0), y0 + s * (y1 - y0))
+
+    @property
+    def moving_until(self) -> float:
+        return self.ts[-1]
+
+
+@dataclass
+class UavState:
+    t: float
+    p: XY
+    e: float
+    where: str  # "air", "landed", "depot", "ugv"
+    host: str | None = None
+    charge_from: float = 0.0  # when charging may start (after a landing window)
+
+
+@dataclass
+class UavDecoded:
+    id: str
+    bps: list[tuple[float, XY, Mode, str | None, int | None]]  # t, p, mode, host, site
+    end_t: float
+    docks: list[tuple[str, float, float]]  # host, t0, t1 (t1 = inf: to the end)
+    gains: dict[str, float]  # UGV id -> energy the UAV took from it
+    covered: set[int]
+    cuts: int
+    feasible: bool
+
+
+@dataclass
+class Decoded:
+    """A candidate in the continuous model: its objective and what it covers."""
+
+    routes: Routes
+    mission_s: float
+    uncovered: frozenset[int]
+    feasible: bool
+    ugvs: dict[str, UgvTrack] = field(repr=False)
+    uavs: dict[str, UavDecoded] = field(repr=False)
+
+    @property
+    def cost(self) -> float:
+        """The mission time, penalties for what is missing, and a small tie-breaker.
+
+        The objective is a makespan, so most moves leave it unchanged; the sum of
+        every vehicle's own finish time, weighted far below a second, tells the
+        search which of two equally long missions leaves the others more slack.
+        """
+        penalty = 0.0 if self.feasible else 1e6
+        finish = sum(u.end_t for u in self.uavs.values()) + sum(
+            g.last_site_t for g in self.ugvs.values()
+        )
+        return self.mission_s + 1e5 * len(self.uncovered) + penalty + TIE_WEIGHT * finish
+
+
+Launch = tuple[float, list[tuple[float, XY, Mode, str | None]], "UavState", str | None]
+"""(time of the sortie's last site, ground breakpoints before it, airborne state, ride host)."""
+
+
+@dataclass(frozen=True)
+class Haven:
+    kind: str  # "depot" or "ugv"
+    id: str
+    t_land: float  # the instant the dock starts
+    p: XY
+    wait_from: float  # arrival at p (waits until t_land)
+    cost_j: float  # flight + wait + landing energy
+
+
+def project(c: XY, a: XY, b: XY) -> float:
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    L2 = dx * dx + dy * dy
+    if L2 <= 0.0:
+        return 0.0
+    return min(1.0, max(0.0, ((c[0] - a[0]) * dx + (c[1] - a[1]) * dy) / L2))
+
+
+def seg_dist(c: XY, a: XY, b: XY) -> float:
+    s = project(c, a, b)
+    return math.dist(c, (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])))
+
+
+def entry(c: XY, a: XY, b: XY, r: float) -> float:
+    """The first s in [0, 1] with |a + s (b - a) - c| <= r (the segment is known to reach it)."""
+    fx, fy = a[0] - c[0], a[1] - c[1]
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    A, B, C = dx * dx + dy * dy, 2.0 * (fx * dx + fy * dy), fx * fx + fy * fy - r * r
+    if C <= 0.0 or A == 0.0:
+        return 0.0
+    disc = max(0.0, B * B - 4.0 * A * C)
+    return min(1.0, max(0.0, (-B - math.sqrt(disc)) / (2.0 * A)))
