@@ -31,7 +31,7 @@ from rich.table import Table
 from planner.anytime.horizon import shrinking_horizon
 from planner.anytime.iterative import iterative_plan
 from planner.continuous.verify import verify
-from planner.model.problem import PlanningProblem
+from planner.model.problem import PlanningModel, PlanningProblem
 from planner.model.transition import SystemState
 from planner.solvers.api import Budget
 from planner.solvers.registry import make_solvers
@@ -92,7 +92,7 @@ def main() -> None:
                 "max_step_s": time.monotonic() - t0,
                 "steps_over": int(direct.compute_s > args.budget + TOLERANCE_S),
                 "steps": 1,
-                "verified": verify(direct.plan, fleet, problem.world).ok,
+                "verified": verify(direct.plan, PlanningModel.from_fleet(fleet, problem.world)).ok,
             }
         )
         for chain in args.chains:
@@ -111,7 +111,9 @@ def main() -> None:
                     "max_step_s": max(computes) if computes else wall,
                     "steps_over": sum(c > args.budget + TOLERANCE_S for c in computes),
                     "steps": len(computes),
-                    "verified": verify(res.executed, fleet, problem.world).ok,
+                    "verified": verify(
+                        res.executed, PlanningModel.from_fleet(fleet, problem.world)
+                    ).ok,
                 }
             )
             deltas[chain].append([r.delta_f for r in res.steps])

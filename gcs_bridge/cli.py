@@ -345,7 +345,7 @@ def _run_simulate(args: argparse.Namespace, fleet: FleetConfig, console: Console
 
 
 def verify_plan(plan: Plan, fleet: FleetConfig, problem: PlanningProblem) -> VerificationReport:
-    return verify(plan, fleet, problem.world, problem.start)
+    return verify(plan, problem.model, problem.start)
 
 
 def _pick(console: Console, err: Console) -> Console:

@@ -33,6 +33,7 @@ from gcs_bridge.mavlink import LandedState, Telemetry
 from gcs_bridge.missions import Hold, VehicleMissions
 from gcs_bridge.mqtt import Publisher
 from planner.model.plan import Plan
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame
@@ -104,6 +105,7 @@ class Hub:
     replan_requested: bool = False
 
     def __post_init__(self) -> None:
+        self.model = PlanningModel.from_fleet(self.fleet, self.world)  # the file's reserve
         self.types = {v.id: v.type for v in self.fleet.vehicles}
         self.sites = SiteTracker(self.world.task_sites, self.fleet.rules.visit_radius_m)
         self.recorder = ExecutedRecorder(self.fleet, self.frame)

@@ -58,7 +58,7 @@ __all__ = [
     "fit",
     "missed_rendezvous",
     "plan_step",
-    "planning_fleet",
+    "planning_reserve",
     "stale_hosts",
 ]
 
@@ -70,16 +70,14 @@ IMPROVEMENT_S = 1.0  # a new plan must finish at least this much earlier than th
 BUSY_PHASES = ("departing", "landing")
 
 
-def planning_fleet(fleet: FleetConfig, margin_fraction: float) -> FleetConfig:
-    """The fleet the live planner plans for: the file's reserve plus an execution margin.
+def planning_reserve(fleet: FleetConfig, margin_fraction: float) -> float:
+    """The reserve the live planner plans with: the file's reserve plus an execution margin.
 
     The paper's model takes off and lands in no time; a real copter (and the mock)
     climbs to cruise altitude and descends again, and may hover over a rendezvous
     until the UGV is there. The margin keeps that energy in hand.
     """
-    reserve = min(0.9, fleet.planner.reserve_fraction + margin_fraction)
-    planner = fleet.planner.model_copy(update={"reserve_fraction": reserve})
-    return fleet.model_copy(update={"planner": planner})
+    return min(0.9, fleet.planner.reserve_fraction + margin_fraction)
 
 
 # The worker process ------------------------------------------------------------------
@@ -154,7 +152,7 @@ class Fit:
 
 def fit(hub: Hub, plan: Plan, lag_s: float) -> dict[str, Fit]:
     """Match every vehicle's live state against the plan at plan time `lag_s` (see module doc)."""
-    sim = simulate(plan, hub.fleet, hub.world)
+    sim = simulate(plan, hub.model)
     lag = min(lag_s, plan.mission_time_s)
     out = {}
     for v in hub.fleet.vehicles:
@@ -228,7 +226,7 @@ def stale_hosts(hub: Hub, plan: Plan, plan_t: float) -> str | None:
     by waiting (the gates of `execution.py` absorb delays, not a UAV left behind): such
     an incumbent is not kept for being short, and is not handed to the planner as a seed.
     """
-    sim = simulate(plan, hub.fleet, hub.world)
+    sim = simulate(plan, hub.model)
     t = min(max(0.0, plan_t), plan.mission_time_s)
     radius = hub.fleet.rules.dock_radius_m
     for v in hub.fleet.uavs:

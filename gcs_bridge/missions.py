@@ -49,6 +49,7 @@ from typing import Any, Literal
 
 from planner.continuous.implementation import AIRBORNE_MODES, Segment, Simulation, simulate
 from planner.model.plan import Plan, VehiclePlan
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from vehicle_models.fleet import FleetConfig, Vehicle
 from vehicle_models.geo import LocalFrame
@@ -264,7 +265,7 @@ def plan_to_missions(
     world: World | None = None,
 ) -> dict[str, VehicleMissions]:
     """Every planned vehicle's missions from plan time `from_t` on (see the module docstring)."""
-    sim = simulate(plan, fleet, world or World.from_fleet(fleet))
+    sim = simulate(plan, PlanningModel.from_fleet(fleet, world))
     ctx = _Context(plan, fleet, frame, sim)
     specs = {v.id: _uav_leg_specs(ctx, v) for v in plan.vehicles if v.id in sim.uav_specs}
     out: dict[str, VehicleMissions] = {}

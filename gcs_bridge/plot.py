@@ -19,6 +19,7 @@ from matplotlib.ticker import FuncFormatter
 from planner.continuous.implementation import AIRBORNE_MODES, segments_of, simulate
 from planner.continuous.verify import VerificationReport
 from planner.model.plan import Plan, VehiclePlan
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from vehicle_models.fleet import FleetConfig
 
@@ -174,7 +175,7 @@ def _legend(ax: Axes, plan: Plan, colour: dict[str, str], verified: bool) -> Non
 
 def draw_energy(ax: Axes, plan: Plan, fleet: FleetConfig, world: World) -> None:
     """Energy in % of capacity, re-simulated with the fleet's power curves."""
-    sim = simulate(plan, fleet, world)
+    sim = simulate(plan, PlanningModel.from_fleet(fleet, world))
     capacity = {vid: s.capacity_j for vid, s in (sim.uav_specs | sim.ugv_specs).items()}
     colour = colours(plan)
     lowest = 0.0

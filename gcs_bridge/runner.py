@@ -33,7 +33,7 @@ from rich.console import Console
 
 from gcs_bridge.execution import ExecutionError, UavExecutor
 from gcs_bridge.hub import Hub
-from gcs_bridge.live import LiveLoop, planning_fleet, warm_up
+from gcs_bridge.live import LiveLoop, planning_reserve, warm_up
 from gcs_bridge.mavlink import LinkEventKind, MavlinkError, Vehicle, open_vehicle
 from gcs_bridge.missions import MissionItem
 from gcs_bridge.mockproc import MockProcess, MockStartError
@@ -45,7 +45,7 @@ from planner.continuous.implementation import simulate
 from planner.continuous.verify import verify
 from planner.model.errors import PlanningError
 from planner.model.plan import Plan
-from planner.model.problem import PlanningProblem
+from planner.model.problem import PlanningModel, PlanningProblem
 from planner.model.world import World
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame
@@ -84,7 +84,7 @@ class BridgeOptions:
     mock_latency_ms: float = 0.0
     budget_s: float | None = None
     connections: Mapping[str, str] | None = None  # vehicles already served elsewhere
-    margin_fraction: float = 0.12  # planning reserve on top of the file's (see planning_fleet)
+    margin_fraction: float = 0.12  # planning reserve on top of the file's (see planning_reserve)
 
 
 @dataclass(frozen=True)
@@ -137,6 +137,7 @@ class _Run:
         self.fleet = opts.fleet
         self.frame = LocalFrame(self.fleet.origin.lat, self.fleet.origin.lon, self.fleet.origin.alt)
         self.world = World.from_fleet(self.fleet)
+        self.model = PlanningModel.from_fleet(self.fleet, self.world)
         self.hub: Hub | None = None
         self.loop: LiveLoop | None = None
 
@@ -228,7 +229,9 @@ class _Run:
         budget = self.opts.budget_s if self.opts.budget_s is not None else settings.compute_budget_s
         step_wall = settings.step_s / self.speedup
         problem = PlanningProblem.from_fleet(
-            planning_fleet(self.fleet, self.opts.margin_fraction), self.world
+            self.fleet,
+            self.world,
+            reserve_fraction=planning_reserve(self.fleet, self.opts.margin_fraction),
         )
         return LiveLoop(
             hub,
@@ -355,9 +358,9 @@ class _Run:
         executed = hub.recorder.to_plan(self.fleet.scenario, self.world.task_sites)
         # Rule 5 of the plan format: the coverage time of the record's own implementation (the
         # first sample inside a visit radius comes up to a sample interval after the crossing).
-        coverage = simulate(executed, self.fleet, self.world).coverage_time_s
+        coverage = simulate(executed, self.model).coverage_time_s
         executed = replace(executed, coverage_time_s=coverage)
-        report = verify(executed, self.fleet, self.world)
+        report = verify(executed, self.model)
         c = hub.counters
         summary = RunSummary.of(
             hub.recorder,

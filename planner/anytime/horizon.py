@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 from planner.anytime.iterative import SolverNeeds, iterative_plan
 from planner.continuous.implementation import Simulation, simulate
 from planner.model.errors import PlanningError
-from planner.model.plan import Breakpoint, Plan, SolverRecord, VehiclePlan
+from planner.model.plan import Breakpoint, Mode, Plan, SolverRecord, VehiclePlan
 from planner.model.problem import PlanningProblem
 from planner.model.transition import SystemState
 from planner.solvers.api import Budget, Solver, verified
@@ -76,7 +76,7 @@ def shift_plan(plan: Plan, problem: PlanningProblem, t: float, sites_left: Seque
     Every vehicle keeps its own end; one that had already ended rests where it
     ended (a UAV on its pad or UGV) and ends again at once.
     """
-    sim = simulate(plan, problem.fleet, problem.world)
+    sim = simulate(plan, problem.model)
     out = []
     for vp in plan.vehicles:
         pts = _cut(vp, sim, t)
@@ -95,7 +95,7 @@ def shift_plan(plan: Plan, problem: PlanningProblem, t: float, sites_left: Seque
         solvers=(),
         compute_total_s=0.0,
     )
-    cov = simulate(shifted, problem.fleet, problem.world).coverage_time_s
+    cov = simulate(shifted, problem.model).coverage_time_s
     return replace(shifted, coverage_time_s=cov)
 
 
@@ -114,8 +114,8 @@ def _piece(plan: Plan, upto: float, offset: float) -> dict[str, list[Breakpoint]
                 break
             moved = replace(bp, t=bp.t + offset, energy_j=None)
             if bp.mode == "end":
-                rest = "wait" if vp.type == "ugv" else ("dock" if bp.host else "landed")
-                moved = replace(moved, mode=rest)  # type: ignore[arg-type]
+                rest: Mode = "wait" if vp.type == "ugv" else ("dock" if bp.host else "landed")
+                moved = replace(moved, mode=rest)
             pts.append(moved)
         out[vp.id] = pts
     return out
@@ -131,7 +131,6 @@ def shrinking_horizon(
     on_step: Callable[[StepRecord], None] | None = None,
 ) -> ExecutionResult:
     """Run Algorithm 2 to the end of the mission in the continuous model."""
-    fleet, world = problem.fleet, problem.world
     current = problem
     incumbent: Plan | None = None
     pieces: list[dict[str, list[Breakpoint]]] = []
@@ -179,7 +178,7 @@ def shrinking_horizon(
         records.append(rec)
         if on_step is not None:
             on_step(rec)
-        sim = simulate(chosen, fleet, world)
+        sim = simulate(chosen, problem.model)
         if chosen.mission_time_s <= step_s:
             pieces.append(_piece(chosen, chosen.mission_time_s + 1.0, offset))
             visited |= set(sim.visit_times)
@@ -222,7 +221,7 @@ def _join(
     problem: PlanningProblem, pieces: list[dict[str, list[Breakpoint]]], t_end: float
 ) -> Plan:
     vehicles = []
-    for v in problem.fleet.vehicles:
+    for v in problem.agents:
         pts: list[Breakpoint] = []
         for piece in pieces:
             for bp in piece.get(v.id, []):
@@ -244,5 +243,5 @@ def _join(
         mission_time_s=max(v.end_time for v in vehicles),
         coverage_time_s=None,
     )
-    sim = simulate(plan, problem.fleet, problem.world)
+    sim = simulate(plan, problem.model)
     return replace(plan, coverage_time_s=sim.coverage_time_s)

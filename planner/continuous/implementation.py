@@ -19,7 +19,7 @@ Semantics chosen where the format is silent:
 * A UAV that ends docked on a UGV (its last segment docks on it, or its `end`
   names it as `host`, or it ends within the dock radius of a UGV and of no
   depot) rides on it for ever after and keeps occupying a pad.
-* A vehicle the fleet does not have, or has with another type, cannot be
+* A vehicle the model does not have, or has with another type, cannot be
   simulated: it is left out (the verifier reports it).
 """
 
@@ -33,9 +33,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 from planner.model.plan import Mode, Plan, TaskSitePoint, VehiclePlan
+from planner.model.problem import PlanningModel, UavAgent
 from planner.model.transition import SystemState, VehicleState
 from planner.model.world import World
-from vehicle_models.fleet import FleetConfig
 from vehicle_models.specs import GroundRules, UavSpec, UgvSpec
 
 __all__ = [
@@ -140,14 +140,15 @@ class _Flow:
 class Simulation:
     """The implementation zeta(t) of a plan: positions, energies and visits at any time."""
 
-    def __init__(self, plan: Plan, fleet: FleetConfig, world: World) -> None:
+    def __init__(self, plan: Plan, model: PlanningModel) -> None:
         self.plan = plan
-        self.world = world
-        self.rules: GroundRules = fleet.ground_rules()
-        self.dock_radius_m = fleet.rules.dock_radius_m
+        self.model = model
+        self.world: World = model.world
+        self.rules: GroundRules = model.rules
+        self.dock_radius_m = model.world.dock_radius_m
         self.uav_specs: dict[str, UavSpec] = {}
         self.ugv_specs: dict[str, UgvSpec] = {}
-        self.skipped: tuple[str, ...] = self._load_specs(fleet)
+        self.skipped: tuple[str, ...] = self._load_specs(model)
         self._plans = {v.id: v for v in plan.vehicles if v.id not in self.skipped}
         self._segments = {vid: segments_of(vp) for vid, vp in self._plans.items()}
         self._t0s = {vid: [s.t0 for s in segs] for vid, segs in self._segments.items()}
@@ -163,17 +164,17 @@ class Simulation:
 
     # Set-up ---------------------------------------------------------------
 
-    def _load_specs(self, fleet: FleetConfig) -> tuple[str, ...]:
-        known = {v.id: v for v in fleet.vehicles}
+    def _load_specs(self, model: PlanningModel) -> tuple[str, ...]:
+        known = {a.id: a for a in model.agents}
         skipped = []
         for vp in self.plan.vehicles:
-            fv = known.get(vp.id)
-            if fv is None or fv.type != vp.type:
+            agent = known.get(vp.id)
+            if agent is None or agent.type != vp.type:
                 skipped.append(vp.id)
-            elif fv.type == "uav":
-                self.uav_specs[vp.id] = fleet.uav_spec(fv)
+            elif isinstance(agent, UavAgent):
+                self.uav_specs[vp.id] = agent.spec
             else:
-                self.ugv_specs[vp.id] = fleet.ugv_spec(fv)
+                self.ugv_specs[vp.id] = agent.spec
         return tuple(skipped)
 
     def _ground_phases(self, vid: str) -> tuple[GroundPhase, ...]:
@@ -481,9 +482,9 @@ class Simulation:
                 yield end.t
 
 
-def simulate(plan: Plan, fleet: FleetConfig, world: World) -> Simulation:
-    """Re-simulate `plan` with the fleet's power curves and ground rules only."""
-    return Simulation(plan, fleet, world)
+def simulate(plan: Plan, model: PlanningModel) -> Simulation:
+    """Re-simulate `plan` with the model's power curves and ground rules only."""
+    return Simulation(plan, model)
 
 
 def first_within(seg: Segment, c: XY, radius: float) -> float | None:

@@ -29,9 +29,9 @@ from shapely.geometry.base import BaseGeometry
 
 from planner.continuous.implementation import AIRBORNE_MODES, Segment, Simulation, simulate
 from planner.model.plan import Plan
+from planner.model.problem import PlanningModel
 from planner.model.transition import SystemState
 from planner.model.world import World
-from vehicle_models.fleet import FleetConfig
 
 __all__ = ["VerificationReport", "Violation", "ViolationKind", "verify"]
 
@@ -98,7 +98,7 @@ class VerificationReport:
 @dataclass(frozen=True)
 class _Context:
     plan: Plan
-    fleet: FleetConfig
+    model: PlanningModel
     world: World
     sim: Simulation
     road: BaseGeometry  # the road network buffered by its tolerance
@@ -108,11 +108,11 @@ Check = Callable[[_Context], Iterator[Violation]]
 
 
 def verify(
-    plan: Plan, fleet: FleetConfig, world: World, start: SystemState | None = None
+    plan: Plan, model: PlanningModel, start: SystemState | None = None
 ) -> VerificationReport:
     """Re-simulate `plan` and check every rule of the continuous model (and of `start`)."""
-    sim = simulate(plan, fleet, world)
-    ctx = _Context(plan, fleet, world, sim, _road_region(world))
+    sim = simulate(plan, model)
+    ctx = _Context(plan, model, model.world, sim, _road_region(model.world))
     violations = tuple(v for check in _CHECKS for v in check(ctx))
     if start is not None:
         violations += tuple(_check_start(ctx, start))
@@ -137,13 +137,13 @@ def _road_region(world: World) -> BaseGeometry:
 
 
 def _check_vehicles(ctx: _Context) -> Iterator[Violation]:
-    fleet = {v.id: v for v in ctx.fleet.vehicles}
+    fleet = {a.id: a for a in ctx.model.agents}
     for vp in ctx.plan.vehicles:
-        fv = fleet.get(vp.id)
-        if fv is None:
+        agent = fleet.get(vp.id)
+        if agent is None:
             yield Violation(ViolationKind.VEHICLES, vp.id, None, "not in the fleet")
-        elif fv.type != vp.type:
-            msg = f"is a {fv.type} in the fleet, a {vp.type} in the plan"
+        elif agent.type != vp.type:
+            msg = f"is a {agent.type} in the fleet, a {vp.type} in the plan"
             yield Violation(ViolationKind.VEHICLES, vp.id, None, msg)
     planned = {vp.id for vp in ctx.plan.vehicles}
     for vid in fleet:
@@ -168,7 +168,7 @@ def _check_capacity(ctx: _Context) -> Iterator[Violation]:
 def _check_energy(ctx: _Context) -> Iterator[Violation]:
     """Plan-format rule 1: energy never below the reserve, at any time."""
     for vid in ctx.sim.vehicles:
-        reserve = ctx.fleet.reserve_j(ctx.fleet.vehicle(vid))
+        reserve = ctx.model.agent(vid).reserve_j
         low = ctx.sim.min_energy_j[vid]
         if low < reserve - 1e-6:
             t = _first_below(ctx.sim, vid, reserve)

@@ -38,6 +38,9 @@ __all__ = [
     "iter_candidates",
 ]
 
+# Per source node: (hops, energy) to every node, and the first hop towards it.
+_Paths = tuple[list[list[tuple[float, float]]], list[list[int]]]
+
 
 @dataclass(slots=True)
 class _Uav:
@@ -58,13 +61,16 @@ class _Ugv:
     steps: list[UgvStep] = field(default_factory=list)
 
 
-def _paths(system: SampledSystem, uav: str) -> tuple[list[list[tuple[int, int]]], list[list[int]]]:
-    """All-pairs (hops, energy) lexicographic shortest paths and their first hops."""
+def _paths(system: SampledSystem, uav: str) -> _Paths:
+    """All-pairs (hops, energy) lexicographic shortest paths and their first hops.
+
+    An unreachable node's (hops, energy) is (inf, inf), so the pairs are floats.
+    """
     n = len(system.uav_nodes)
     lv = system.uav_levels[uav]
     neigh = system.uav_neighbours[uav]
     cost = [[lv.class_cost[system.uav_class_of(uav, p, q)] for q in neigh[p]] for p in range(n)]
-    best: list[list[tuple[int, int]]] = []
+    best: list[list[tuple[float, float]]] = []
     first: list[list[int]] = []
     for src in range(n):
         dist = [(math.inf, math.inf)] * n
@@ -81,7 +87,7 @@ def _paths(system: SampledSystem, uav: str) -> tuple[list[list[tuple[int, int]]]
                     dist[q] = cand
                     hop[q] = q if p == src else hop[p]
                     heapq.heappush(heap, (cand[0], cand[1], q))
-        best.append(dist)  # type: ignore[arg-type]
+        best.append(dist)
         first.append(hop)
     return best, first
 
@@ -211,7 +217,7 @@ def _reach_charging(
     lv = s.uav_levels[uav]
     n = len(s.uav_nodes)
     charging = {s.depot_node[d.id] for d in s.problem.world.depots if d.charges_uavs}
-    hosts = [g for g in routes if s.problem.agent(g).ugv.pads > 0]  # type: ignore[union-attr]
+    hosts = [g for g in routes if s.problem.ugv(g).spec.pads > 0]
     neigh = s.uav_neighbours[uav]
     cost = [[lv.class_cost[s.uav_class_of(uav, p, q)] for q in neigh[p]] for p in range(n)]
     table: list[list[float]] = [list(fallback) for _ in range(k_max + 1)]
@@ -351,9 +357,11 @@ def construct_pass(
                 new_level = u.level - lv.class_cost[s.uav_class_of_distance(u.id, sw.length_m)]
                 swept.update(sw.covers)
             elif action is UavAction.DOCK:
+                if host is None:
+                    raise InfeasibleError(f"{u.id} docks at step {k} without a host")
                 new_level = lv.charged(u.level)
-                ugv_pay[host] += s.ugv_levels[host].pay_per_charge  # type: ignore[index]
-                ugv_load[host] += 1  # type: ignore[index]
+                ugv_pay[host] += s.ugv_levels[host].pay_per_charge
+                ugv_load[host] += 1
             elif u.node in charging_depots:
                 new_level = lv.charged(u.level)
                 depot_load[u.node] = depot_load.get(u.node, 0) + 1
@@ -462,7 +470,7 @@ def _uav_choice(
     u: _Uav,
     remaining: set[str],
     claimed: set[str],
-    paths: tuple[list[list[tuple[int, int]]], list[list[int]]],
+    paths: _Paths,
     need: Callable[[int, int], float],
     k: int,
     charging_depots: set[int],
@@ -477,7 +485,7 @@ def _uav_choice(
     spare = u.level - lv.reserve
 
     def free_pad(g: _Ugv) -> bool:
-        return ugv_load[g.id] < s.problem.agent(g.id).ugv.pads  # type: ignore[union-attr]
+        return ugv_load[g.id] < s.problem.ugv(g.id).spec.pads
 
     # Keep charging until the battery is full (the charging table stops gaining).
     if u.charging and lv.charged(u.level) > u.level:
@@ -542,8 +550,8 @@ def _uav_choice(
         if s.ugv_to_uav[g.node] == u.node and free_pad(g) and ugv_next[g.id] != g.node:
             return UavAction.DOCK, s.ugv_to_uav[ugv_next[g.id]], g.id
     reachable = [d for d in charging_depots if dist[u.node][d][1] <= spare]
-    goal = min(reachable, key=lambda d: (dist[u.node][d], d)) if reachable else None
-    if goal is None or goal == u.node:
+    charger = min(reachable, key=lambda d: (dist[u.node][d], d)) if reachable else None
+    if charger is None or charger == u.node:
         # On a depot that does not charge, with no charge in reach: its work ends here.
         return UavAction.STAY, u.node, None
-    return UavAction.FLY, first[u.node][goal], None
+    return UavAction.FLY, first[u.node][charger], None

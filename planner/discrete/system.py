@@ -25,9 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from shapely.geometry import LineString, MultiPoint, Point
+from shapely.geometry.base import BaseGeometry
 
 from planner.continuous.flight import flight_energy
-from planner.model.problem import Agent, PlanningProblem
+from planner.model.problem import PlanningProblem, UavAgent, UgvAgent
 from vehicle_models.specs import GroundRules, UavSpec, UgvSpec
 
 __all__ = [
@@ -130,7 +131,7 @@ class SampledSystem:
 
 
 def triangular_grid(
-    region: object, spacing: float, anchors: Sequence[XY], angle_steps: int = 60
+    region: BaseGeometry, spacing: float, anchors: Sequence[XY], angle_steps: int = 60
 ) -> tuple[list[XY], float]:
     """A triangular lattice of `spacing` in `region`, rotated and shifted to hit most anchors.
 
@@ -155,13 +156,13 @@ def triangular_grid(
                 best = (score, theta, 0.0, (float(origin[0]), float(origin[1])))
     _, theta, _, origin = best
     basis = _basis(theta, spacing)
-    minx, miny, maxx, maxy = region.bounds  # type: ignore[attr-defined]
+    minx, miny, maxx, maxy = region.bounds
     corners = np.array([[minx, miny], [minx, maxy], [maxx, miny], [maxx, maxy]]) - origin
     uv = corners @ np.linalg.inv(basis).T
     lo = np.floor(uv.min(axis=0)).astype(int) - 1
     hi = np.ceil(uv.max(axis=0)).astype(int) + 1
     grid: list[XY] = []
-    fence = region.buffer(1.0)  # type: ignore[attr-defined]
+    fence = region.buffer(1.0)
     for i in range(lo[0], hi[0] + 1):
         for j in range(lo[1], hi[1] + 1):
             x, y = basis @ np.array([i, j], dtype=float) + origin
@@ -179,19 +180,18 @@ def _basis(theta: float, spacing: float) -> np.ndarray:
 def _nearest_lattice(uv: np.ndarray, basis: np.ndarray) -> np.ndarray:
     """The nearest lattice point to each fractional coordinate (checks the 4 corners)."""
     base = np.floor(uv)
-    best = None
-    best_d = None
-    for du in (0.0, 1.0):
-        for dv in (0.0, 1.0):
-            cand = (base + np.array([du, dv])) @ basis.T
-            d = np.linalg.norm(cand - uv @ basis.T, axis=1)
-            if best is None:
-                best, best_d = cand, d
-            else:
-                closer = d < best_d
-                best = np.where(closer[:, None], cand, best)
-                best_d = np.minimum(d, best_d)
-    return best  # type: ignore[return-value]
+
+    def corner(du: float, dv: float) -> tuple[np.ndarray, np.ndarray]:
+        cand = (base + np.array([du, dv])) @ basis.T
+        return cand, np.linalg.norm(cand - uv @ basis.T, axis=1)
+
+    best, best_d = corner(0.0, 0.0)
+    for du, dv in ((0.0, 1.0), (1.0, 0.0), (1.0, 1.0)):
+        cand, d = corner(du, dv)
+        closer = d < best_d
+        best = np.where(closer[:, None], cand, best)
+        best_d = np.minimum(d, best_d)
+    return best
 
 
 def _add_unique(nodes: list[XY], p: XY) -> int:
@@ -258,7 +258,7 @@ def build_sampled_system(
 
     uav_neighbours, uav_levels = {}, {}
     for agent in problem.uavs:
-        spec = _uav_spec(agent)
+        spec = agent.spec
         reach = spec.max_speed_mps * step
         uav_neighbours[agent.id] = tuple(
             tuple(int(q) for q in np.flatnonzero((uav_dist[p] <= reach + 1e-6) & (uav_dist[p] > 0)))
@@ -267,27 +267,27 @@ def build_sampled_system(
         uav_levels[agent.id] = _uav_levels(problem, agent, spec, rules, step)
 
     ugv_neighbours, ugv_levels, ugv_edge_cost = {}, {}, {}
-    for agent in problem.ugvs:
-        spec = _ugv_spec(agent)
-        reach = spec.max_speed_mps * step
-        ugv_neighbours[agent.id] = tuple(
+    for ugv in problem.ugvs:
+        ugv_spec = ugv.spec
+        reach = ugv_spec.max_speed_mps * step
+        ugv_neighbours[ugv.id] = tuple(
             tuple(
                 int(q) for q in np.flatnonzero((road_dist[p] <= reach + 1e-6) & (road_dist[p] > 0))
             )
             for p in range(len(road))
         )
-        lv = _ugv_levels(problem, agent, spec, rules, step)
-        ugv_levels[agent.id] = lv
-        ugv_edge_cost[agent.id] = {
-            (p, q): math.ceil(spec.move_energy(road_dist[p, q] / step, step) / lv.unit_j - 1e-9)
+        lv = _ugv_levels(problem, ugv, ugv_spec, rules, step)
+        ugv_levels[ugv.id] = lv
+        ugv_edge_cost[ugv.id] = {
+            (p, q): math.ceil(ugv_spec.move_energy(road_dist[p, q] / step, step) / lv.unit_j - 1e-9)
             for p in range(len(road))
-            for q in ugv_neighbours[agent.id][p]
+            for q in ugv_neighbours[ugv.id][p]
         }
 
     sweeps = _sweeps(problem, road, road_dist, site_road_node)
     uav_sweeps = {
         agent.id: {
-            i: tuple(sw for sw in options if sw.length_m <= _uav_spec(agent).max_speed_mps * step)
+            i: tuple(sw for sw in options if sw.length_m <= agent.max_speed_mps * step)
             for i, options in sweeps.items()
         }
         for agent in problem.uavs
@@ -296,9 +296,7 @@ def build_sampled_system(
     start_node: dict[str, int] = {}
     for v in problem.start.vehicles:
         nodes = air if v.type == "uav" else road
-        start_node[v.id] = min(
-            range(len(nodes)), key=lambda i, v=v: math.dist(nodes[i], (v.x, v.y))
-        )
+        start_node[v.id] = _nearest(nodes, (v.x, v.y))
 
     return SampledSystem(
         problem=problem,
@@ -320,6 +318,11 @@ def build_sampled_system(
         start_node=start_node,
         uav_sweeps=uav_sweeps,
     )
+
+
+def _nearest(nodes: Sequence[XY], p: XY) -> int:
+    """The index of the first node nearest to `p`."""
+    return min(range(len(nodes)), key=lambda i: math.dist(nodes[i], p))
 
 
 def _sweeps(
@@ -357,25 +360,13 @@ def _sweeps(
     return out
 
 
-def _uav_spec(agent: Agent) -> UavSpec:
-    if agent.uav is None:
-        raise ValueError(f"{agent.id} is not a UAV")
-    return agent.uav
-
-
-def _ugv_spec(agent: Agent) -> UgvSpec:
-    if agent.ugv is None:
-        raise ValueError(f"{agent.id} is not a UGV")
-    return agent.ugv
-
-
 def charge_time_per_step(rules: GroundRules, step_s: float) -> float:
     """Seconds of a ground step that charge: a landing and a take-off may both fall in it."""
     return max(0.0, step_s - rules.landing_time_s - rules.takeoff_time_s)
 
 
 def _uav_levels(
-    problem: PlanningProblem, agent: Agent, spec: UavSpec, rules: GroundRules, step: float
+    problem: PlanningProblem, agent: UavAgent, spec: UavSpec, rules: GroundRules, step: float
 ) -> UavLevels:
     n = problem.settings.uav_energy_levels
     unit = spec.capacity_j / n
@@ -417,14 +408,12 @@ def _uav_levels(
 
 
 def _ugv_levels(
-    problem: PlanningProblem, agent: Agent, spec: UgvSpec, rules: GroundRules, step: float
+    problem: PlanningProblem, agent: UgvAgent, spec: UgvSpec, rules: GroundRules, step: float
 ) -> UgvLevels:
     n = problem.settings.ugv_energy_levels
     unit = spec.capacity_j / n
     t_charge = charge_time_per_step(rules, step)
-    worst_gain = max(
-        (u.uav.charge.power_w * t_charge for u in problem.uavs if u.uav is not None), default=0.0
-    )
+    worst_gain = max((u.spec.charge.power_w * t_charge for u in problem.uavs), default=0.0)
     state = problem.start.vehicle(agent.id)
     return UgvLevels(
         levels=n,

@@ -121,10 +121,7 @@ def _uav_timeline(traj: DiscreteTrajectory, uid: str) -> list[Breakpoint]:
     s = traj.system
     p = s.problem
     step = s.step_s
-    agent = p.agent(uid)
-    spec = agent.uav
-    if spec is None:
-        raise ValueError(f"{uid} is not a UAV")
+    spec = p.uav(uid).spec
     unit = s.uav_levels[uid].unit_j
     visited = _site_at_boundaries(traj)
     out: list[Breakpoint] = []
@@ -272,8 +269,8 @@ def _site_at_boundaries(traj: DiscreteTrajectory) -> dict[tuple[str, int], str]:
                 out[(uid, k)] = site
                 break
         else:
-            for gid, steps in traj.ugv.items():
-                if road is not None and steps[k].node == road and (gid, k) not in out:
+            for gid, g_steps in traj.ugv.items():
+                if road is not None and g_steps[k].node == road and (gid, k) not in out:
                     out[(gid, k)] = site
                     break
     return out
@@ -329,7 +326,7 @@ def trajectory_to_plan(traj: DiscreteTrajectory, *, trim: bool = True) -> Plan:
     t_end = _ceil_ms(max(t_end, 1e-3))
     by_id = {a.id: a for a in p.agents}
     vehicles = []
-    for v in p.fleet.vehicles:
+    for v in p.agents:
         if v.id not in timelines:
             continue
         tl = timelines[v.id]
@@ -349,6 +346,6 @@ def trajectory_to_plan(traj: DiscreteTrajectory, *, trim: bool = True) -> Plan:
         coverage_time_s=None,
         solvers=(),
     )
-    sim = simulate(draft, p.fleet, p.world)
+    sim = simulate(draft, p.model)
     coverage = sim.coverage_time_s
     return replace(draft, coverage_time_s=coverage, mission_time_s=sim.mission_time_s)

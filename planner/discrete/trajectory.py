@@ -175,30 +175,33 @@ def transition_errors(traj: DiscreteTrajectory) -> list[str]:
                     errors.append(f"{uid} step {k}: gained more than a charging step")
             else:
                 errors.append(f"{uid} step {k}: no action")
-    for gid, steps in traj.ugv.items():
+    for gid, g_steps in traj.ugv.items():
         lv_g = s.ugv_levels[gid]
-        if len(steps) != k_max + 1:
-            errors.append(f"{gid}: {len(steps)} boundaries for {k_max} steps")
+        if len(g_steps) != k_max + 1:
+            errors.append(f"{gid}: {len(g_steps)} boundaries for {k_max} steps")
             continue
-        if steps[0].node != s.start_node[gid] or steps[0].level > lv_g.start:
+        if g_steps[0].node != s.start_node[gid] or g_steps[0].level > lv_g.start:
             errors.append(f"{gid}: does not start at its start node/level")
         for k in range(k_max):
-            a, b = steps[k], steps[k + 1]
+            a_g, b_g = g_steps[k], g_steps[k + 1]
             charging = sum(
                 1 for u in traj.uav.values() if u[k].action is UavAction.DOCK and u[k].host == gid
             )
-            if charging > s.problem.agent(gid).ugv.pads:  # type: ignore[union-attr]
+            if charging > s.problem.ugv(gid).spec.pads:
                 errors.append(f"{gid} step {k}: {charging} UAVs on its pads")
             pay = charging * lv_g.pay_per_charge
-            if a.moving:
-                cost = s.ugv_edge_cost[gid].get((a.node, b.node))
-                if cost is None:
-                    errors.append(f"{gid} step {k}: {a.node}->{b.node} is not a road neighbour")
+            if a_g.moving:
+                edge_cost = s.ugv_edge_cost[gid].get((a_g.node, b_g.node))
+                if edge_cost is None:
+                    errors.append(f"{gid} step {k}: {a_g.node}->{b_g.node} is not a road neighbour")
                     continue
+                cost_g = edge_cost
             else:
-                cost = lv_g.wait_cost
-                if b.node != a.node:
+                cost_g = lv_g.wait_cost
+                if b_g.node != a_g.node:
                     errors.append(f"{gid} step {k}: moved while waiting")
-            if b.level > a.level - cost - pay or b.level < lv_g.reserve:
-                errors.append(f"{gid} step {k}: level {a.level}->{b.level} (cost {cost}+{pay})")
+            if b_g.level > a_g.level - cost_g - pay or b_g.level < lv_g.reserve:
+                errors.append(
+                    f"{gid} step {k}: level {a_g.level}->{b_g.level} (cost {cost_g}+{pay})"
+                )
     return errors

@@ -69,10 +69,10 @@ class RoadNetwork:
         return g
 
     def _key(self, p: XY) -> XY:
-        for node in getattr(self, "_nodes_cache", ()):
+        cache: list[XY] = self.__dict__.setdefault("_nodes_cache", [])
+        for node in cache:
             if math.dist(node, p) < _SNAP_M:
                 return node
-        cache: list[XY] = self.__dict__.setdefault("_nodes_cache", [])
         cache.append((float(p[0]), float(p[1])))
         return cache[-1]
 

@@ -77,7 +77,7 @@ class Solver(Protocol):
 
 def verified(plan: Plan, problem: PlanningProblem) -> VerificationReport:
     """The continuous-model check; raises `VerificationFailed` with every violation."""
-    report = verify(plan, problem.fleet, problem.world, problem.start)
+    report = verify(plan, problem.model, problem.start)
     if not report.ok:
         details = "; ".join(v.message for v in report.violations[:5])
         raise VerificationFailed(f"plan failed the continuous-model check: {details}")

@@ -27,12 +27,13 @@ import itertools
 import math
 from collections import defaultdict
 from dataclasses import dataclass, field, replace
+from typing import Literal
 
 from planner.continuous.flight import FlightOption, flight_energy
 from planner.continuous.implementation import Simulation, simulate
 from planner.model.errors import PlanningError, VerificationFailed
 from planner.model.plan import Breakpoint, Plan, VehiclePlan
-from planner.model.problem import PlanningProblem
+from planner.model.problem import PlanningProblem, UavAgent
 from planner.solvers.api import Budget, SolverResult, verified
 
 __all__ = ["RetimeSolver", "retime"]
@@ -44,7 +45,7 @@ _SYNC_S = 1e-3  # breakpoints this close in time are the same instant
 @dataclass
 class _Vehicle:
     id: str
-    type: str
+    type: Literal["uav", "ugv"]
     points: list[Breakpoint]
     vmax: float
 
@@ -135,16 +136,17 @@ def _build_graph(
         if v.type == "uav":
             for i, (a, b) in enumerate(itertools.pairwise(pts)):
                 if a.mode == "dock" and a.host in ugvs:
-                    host = vehicles[a.host]
-                    j0 = _index_at(host, a.t)
-                    j1 = _index_at(host, min(b.t, host.points[-1].t))
-                    g.union((host.id, j0), (v.id, i))
-                    if b.t <= host.points[-1].t + _SYNC_S:
-                        g.union((host.id, j1), (v.id, i + 1))
+                    ugv = vehicles[a.host]
+                    j0 = _index_at(ugv, a.t)
+                    j1 = _index_at(ugv, min(b.t, ugv.points[-1].t))
+                    g.union((ugv.id, j0), (v.id, i))
+                    if b.t <= ugv.points[-1].t + _SYNC_S:
+                        g.union((ugv.id, j1), (v.id, i + 1))
     if rules.single_pad_operations:
         g.edges += _pad_order(vehicles, problem)
+    # Every vehicle's first breakpoint is the same event: the start (vehicle ids are not empty).
     for vid in vehicles:
-        g.union((vid, 0), next(iter(vehicles)) and (next(iter(vehicles)), 0))
+        g.union((vid, 0), (next(iter(vehicles)), 0))
     return g, index_of_time
 
 
@@ -230,7 +232,8 @@ def _timelines(
     for v in vehicles.values():
         pts = v.points
         new: list[Breakpoint] = []
-        spec = problem.agent(v.id).uav
+        agent = problem.agent(v.id)
+        spec = agent.spec if isinstance(agent, UavAgent) else None
         for i, (a, b) in enumerate(itertools.pairwise(pts)):
             t0, t1 = tau[(v.id, i)] / 1000.0, tau[(v.id, i + 1)] / 1000.0
             if t1 <= t0:
@@ -267,7 +270,7 @@ def _timelines(
         if len(new) == 1:
             new.insert(0, replace(pts[0], t=0.0, mode="dock" if v.type == "uav" else "wait"))
             new[-1] = replace(new[-1], t=max(new[-1].t, 0.001))
-        out.append(VehiclePlan(v.id, v.type, _initial(problem, v.id), tuple(_dedupe(new))))  # type: ignore[arg-type]
+        out.append(VehiclePlan(v.id, v.type, _initial(problem, v.id), tuple(_dedupe(new))))
     return out
 
 
@@ -296,10 +299,10 @@ def _charge_needs(
     for vp in plan.vehicles:
         if vp.type != "uav":
             continue
-        spec = problem.agent(vp.id).uav
-        reserve = problem.agent(vp.id).reserve_j
-        if spec is None:
+        agent = problem.agent(vp.id)
+        if not isinstance(agent, UavAgent):
             continue
+        spec, reserve = agent.spec, agent.reserve_j
         tl = vp.timeline
         # A dock span: consecutive dock segments on one host; the next leg runs to the next span.
         spans: list[tuple[int, int]] = []
@@ -325,10 +328,9 @@ def _charge_needs(
 
 def retime(plan: Plan, problem: PlanningProblem, *, iterations: int = 6) -> Plan:
     """The incumbent's geometry on its fastest schedule; raises if no verified retiming."""
-    fleet, world = problem.fleet, problem.world
     margin = 0.0
     current = plan
-    sim = simulate(current, fleet, world)
+    sim = simulate(current, problem.model)
     needs = _charge_needs(current, sim, problem, margin)
     last_error = "no iteration ran"
     for attempt in range(iterations):
@@ -341,7 +343,7 @@ def retime(plan: Plan, problem: PlanningProblem, *, iterations: int = 6) -> Plan
         candidate = replace(
             plan, vehicles=tuple(timelines), mission_time_s=t_end, coverage_time_s=None
         )
-        sim = simulate(candidate, fleet, world)
+        sim = simulate(candidate, problem.model)
         candidate = replace(candidate, coverage_time_s=sim.coverage_time_s)
         try:
             verified(candidate, problem)

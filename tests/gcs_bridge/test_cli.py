@@ -8,6 +8,7 @@ import yaml
 
 from planner.continuous.verify import verify
 from planner.model.plan import Plan
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from tests.paths import ROOT
 from tests.planner.scenarios import unreachable_doc
@@ -46,7 +47,7 @@ def test_plan_writes_a_verified_plan_file(tmp_path):
     assert doc["format"] == "uavugv-plan/1"
     assert doc["compute"]["solvers"][0]["name"] == "tdo"
     fleet = load_fleet(ROOT / "configs/fleet.yaml")
-    assert verify(Plan.load(out), fleet, World.from_fleet(fleet)).ok
+    assert verify(Plan.load(out), PlanningModel.from_fleet(fleet, World.from_fleet(fleet))).ok
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -23,6 +23,7 @@ from pymavlink import mavutil
 from gcs_bridge.runner import BridgeOptions, RunOutcome, run_bridge
 from planner.continuous.verify import verify
 from planner.model.plan import Plan
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from sitl_mock import MockFleet
 from sitl_mock.faults import FaultConfig
@@ -75,7 +76,7 @@ def check_records(record: Path, fleet: FleetConfig) -> dict[str, object]:
     # energies and the record's own energy readings (beliefs), speeds, the road, docking
     # positions, pads, landing rules, sites and the end state.
     executed = Plan.load(record / "executed.json")
-    exact = verify(executed, fleet, world)
+    exact = verify(executed, PlanningModel.from_fleet(fleet, world))
     assert exact.ok, [str(v) for v in exact.violations]
     summary = json.loads((record / "summary.json").read_text())
     assert summary["executed_verified"] is True

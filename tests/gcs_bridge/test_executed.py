@@ -14,6 +14,7 @@ from gcs_bridge.executed import ExecutedRecorder, ModeHint
 from planner.continuous.implementation import segments_of, simulate
 from planner.continuous.verify import ViolationKind, verify
 from planner.model.plan import Plan, TaskSitePoint
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from tests.paths import DATA
 from vehicle_models.fleet import FleetConfig, load_fleet
@@ -35,7 +36,7 @@ def recorder(fleet: FleetConfig) -> ExecutedRecorder:
 def replay(plan: Plan, fleet: FleetConfig, dt: float) -> ExecutedRecorder:
     """Sample a plan's own implementation as telemetry would, every dt seconds."""
     world = World.from_fleet(fleet)
-    sim = simulate(plan, fleet, world)
+    sim = simulate(plan, PlanningModel.from_fleet(fleet, world))
     rec = recorder(fleet)
     for t in np.arange(0.0, plan.mission_time_s + 1e-9, dt):
         for v in sim.state_at(float(t)).vehicles:
@@ -51,10 +52,10 @@ def test_replayed_plan_verifies_with_its_coverage(tiny: FleetConfig) -> None:
     """Sampling the tiny plan at 1 Hz and compressing gives a feasible plan, same coverage."""
     plan = Plan.load(DATA / "tiny-plan.json")
     executed = replay(plan, tiny, 1.0).to_plan()
-    report = verify(executed, tiny, World.from_fleet(tiny))
+    report = verify(executed, PlanningModel.from_fleet(tiny, World.from_fleet(tiny)))
     assert report.ok, report.summary()
     assert executed.mission_time_s == plan.mission_time_s
-    planned = verify(plan, tiny, World.from_fleet(tiny)).coverage_time_s
+    planned = verify(plan, PlanningModel.from_fleet(tiny, World.from_fleet(tiny))).coverage_time_s
     assert planned is not None and executed.coverage_time_s is not None
     assert abs(executed.coverage_time_s - planned) <= 1.0
     assert {bp.site for v in executed.vehicles for bp in v.timeline if bp.site} == {
@@ -68,7 +69,7 @@ def test_docked_uav_breakpoints_are_the_ugvs_positions(tiny: FleetConfig) -> Non
     """uav1 rides ugv1: its dock ends where the UGV's record is; it starts where it touched
     down, within the dock radius of the UGV (the record shows no jump faster than it flies)."""
     executed = replay(Plan.load(DATA / "tiny-plan.json"), tiny, 1.0).to_plan()
-    sim = simulate(executed, tiny, World.from_fleet(tiny))
+    sim = simulate(executed, PlanningModel.from_fleet(tiny, World.from_fleet(tiny)))
     uav = executed.vehicle("uav1")
     segs = segments_of(uav)
     docks = [s for s in segs if s.mode == "dock" and s.host == "ugv1"]
@@ -186,7 +187,7 @@ def _check_conservative(track: Track, vid: str, fleet: FleetConfig, *, observed:
     samples = rec.samples(vid)
     plan = rec.to_plan(task_sites=[])
     vp = plan.vehicle(vid)
-    sim = simulate(plan, fleet, World.from_fleet(fleet))
+    sim = simulate(plan, PlanningModel.from_fleet(fleet, World.from_fleet(fleet)))
     ts = [round(s.t, 3) for s in samples]  # the plan file keeps milliseconds
     steps = [
         math.dist((a.x, a.y), (b.x, b.y)) / (b.t - a.t) for a, b in itertools.pairwise(samples)
@@ -240,6 +241,6 @@ def test_verifier_sees_no_speed_or_stationary_violation_in_a_noisy_record(
             x, y = x + 0.5 * 12.0, y + 0.5 * 3.0 * math.sin(k / 30.0)
         jitter = rng.normal(0.0, 0.3, 2)
         rec.add("uav1", t, x + jitter[0], y + jitter[1], 2e5, mode)
-    report = verify(rec.to_plan(), tiny, World.from_fleet(tiny))
+    report = verify(rec.to_plan(), PlanningModel.from_fleet(tiny, World.from_fleet(tiny)))
     bad = report.kinds() & {ViolationKind.SPEED, ViolationKind.STATIONARY, ViolationKind.TIMES}
     assert not bad, [str(v) for v in report.violations if v.kind in bad]

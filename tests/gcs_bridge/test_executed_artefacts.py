@@ -23,6 +23,7 @@ from gcs_bridge.executed import ExecutedRecorder, ModeHint
 from planner.continuous.implementation import Simulation, segments_of, simulate
 from planner.continuous.verify import ViolationKind, verify
 from planner.model.plan import Plan
+from planner.model.problem import PlanningModel
 from planner.model.world import World as PlanWorld
 from sitl_mock import World
 from tests.paths import DATA
@@ -98,7 +99,9 @@ class Flight:
     def plan(self) -> Plan:
         """The record, with the coverage time of its own implementation (as the runner has it)."""
         plan = self.rec.to_plan(task_sites=[])
-        cov = simulate(plan, self.fleet, PlanWorld.from_fleet(self.fleet)).coverage_time_s
+        cov = simulate(
+            plan, PlanningModel.from_fleet(self.fleet, PlanWorld.from_fleet(self.fleet))
+        ).coverage_time_s
         return replace(plan, coverage_time_s=cov)
 
 
@@ -107,9 +110,9 @@ def check(flight: Flight) -> tuple[Plan, Simulation]:
     resolution (the record starts from a measured energy too)."""
     plan = flight.plan()
     world = PlanWorld.from_fleet(flight.fleet)
-    report = verify(plan, flight.fleet, world)
+    report = verify(plan, PlanningModel.from_fleet(flight.fleet, world))
     assert report.ok, [str(v) for v in report.violations]
-    sim = simulate(plan, flight.fleet, world)
+    sim = simulate(plan, PlanningModel.from_fleet(flight.fleet, world))
     for v in flight.fleet.uavs:
         for bp in plan.vehicle(v.id).timeline:
             assert bp.energy_j is not None
@@ -278,7 +281,7 @@ def test_a_jump_that_cannot_be_re_timed_is_logged_and_reported(
         f.run(3.0)
         plan = f.plan()
     assert any("cannot be re-timed" in r.getMessage() for r in caplog.records)
-    report = verify(plan, tiny, PlanWorld.from_fleet(tiny))
+    report = verify(plan, PlanningModel.from_fleet(tiny, PlanWorld.from_fleet(tiny)))
     assert ViolationKind.SPEED in report.kinds()
 
 

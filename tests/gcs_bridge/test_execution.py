@@ -20,6 +20,7 @@ from gcs_bridge.ugv_execution import UgvExecutor
 from planner.continuous.implementation import simulate
 from planner.continuous.verify import verify
 from planner.model.plan import Breakpoint, Plan, TaskSitePoint, VehiclePlan
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from sitl_mock import MockFleet
 from vehicle_models.fleet import FleetConfig
@@ -100,8 +101,10 @@ def two_vehicle_plan(
     vehicles = (uav1, uav2, ugv)
     plan = Plan("arl-corridor", fleet.origin.lat, fleet.origin.lon, sites, vehicles, 600.0, None)
     world = World.from_fleet(fleet)
-    plan = dataclasses.replace(plan, coverage_time_s=simulate(plan, fleet, world).coverage_time_s)
-    assert verify(plan, fleet, world).ok == feasible
+    plan = dataclasses.replace(
+        plan, coverage_time_s=simulate(plan, PlanningModel.from_fleet(fleet, world)).coverage_time_s
+    )
+    assert verify(plan, PlanningModel.from_fleet(fleet, world)).ok == feasible
     return plan
 
 
@@ -230,9 +233,9 @@ async def fly_plan(fleet: FleetConfig, plan: Plan) -> tuple[Hub, MockFleet, list
 def record_report(hub: Hub, fleet: FleetConfig) -> list[str]:
     """The executed record's violations, its coverage time taken from its own implementation."""
     record = hub.recorder.to_plan(task_sites=[])
-    cov = simulate(record, fleet, hub.world).coverage_time_s
+    cov = simulate(record, PlanningModel.from_fleet(fleet, hub.world)).coverage_time_s
     record = dataclasses.replace(record, coverage_time_s=cov)
-    return [str(v) for v in verify(record, fleet, hub.world).violations]
+    return [str(v) for v in verify(record, PlanningModel.from_fleet(fleet, hub.world)).violations]
 
 
 def landed_waits(hub: Hub) -> list[tuple[float, float, float]]:

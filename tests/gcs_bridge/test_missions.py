@@ -28,7 +28,7 @@ from gcs_bridge.missions import (
 from planner.anytime.iterative import iterative_plan
 from planner.continuous.implementation import simulate
 from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan
-from planner.model.problem import PlanningProblem
+from planner.model.problem import PlanningModel, PlanningProblem
 from planner.model.world import World
 from planner.solvers.api import Budget
 from planner.solvers.registry import make_solvers
@@ -291,7 +291,7 @@ def test_departures_follow_the_plan_and_its_energies(
     real_plan: Plan, real: dict[str, VehicleMissions], fleet: FleetConfig
 ) -> None:
     """Legs depart in time order; depart_energy_j is the re-simulated energy then."""
-    sim = simulate(real_plan, fleet, World.from_fleet(fleet))
+    sim = simulate(real_plan, PlanningModel.from_fleet(fleet, World.from_fleet(fleet)))
     for v in fleet.uavs:
         times = [leg.depart_after_s for leg in real[v.id]]
         assert times == sorted(times)

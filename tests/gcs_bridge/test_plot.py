@@ -12,6 +12,7 @@ from matplotlib.image import imread
 from gcs_bridge.plot import plot_energy, plot_plan
 from planner.continuous.verify import verify
 from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from tests.paths import CONFIGS
 from vehicle_models.fleet import FleetConfig, load_fleet
@@ -71,7 +72,14 @@ def test_plot_plan_with_report_grid_and_energy(
     fleet, world, plan = scenario
     out = tmp_path / "plan-report.png"
     grid = [(x, y) for x in range(0, 20_001, 1500) for y in range(0, 20_001, 1500)]
-    plot_plan(plan, world, out, report=verify(plan, fleet, world), grid=grid, fleet=fleet)
+    plot_plan(
+        plan,
+        world,
+        out,
+        report=verify(plan, PlanningModel.from_fleet(fleet, world)),
+        grid=grid,
+        fleet=fleet,
+    )
     assert_real_png(out)
     width = imread(out).shape[1]
     plot_plan(plan, world, tmp_path / "map.png")

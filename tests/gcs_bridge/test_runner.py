@@ -9,12 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from gcs_bridge.live import planning_fleet
+from gcs_bridge.live import planning_reserve
 from gcs_bridge.livestate import MissionClock, SiteTracker, place_of, system_state
 from gcs_bridge.mavlink import BatteryState, LandedState, Telemetry
 from gcs_bridge.mockproc import MockProcess, parse_startup_line
 from gcs_bridge.runner import DEFAULT_MOCK_SPEEDUP, BridgeOptions, resolve_speedup
 from planner.model.plan import TaskSitePoint
+from planner.model.problem import PlanningProblem
 from tests.paths import ROOT
 from vehicle_models.fleet import FleetConfig, load_fleet
 
@@ -93,11 +94,13 @@ def test_sites_are_visited_within_the_radius_once():
     assert [s.id for s in tracker.left()] == ["s2"]
 
 
-def test_planning_fleet_adds_the_margin_to_the_reserve(mavlink_fleet: FleetConfig):
+def test_planning_reserve_adds_the_margin_to_the_reserve(mavlink_fleet: FleetConfig):
     """The live planner plans with the file's reserve plus the execution margin."""
-    g = planning_fleet(mavlink_fleet, 0.12)
-    uav = g.vehicle("uav1")
-    assert g.reserve_j(uav) == pytest.approx(mavlink_fleet.reserve_j(uav) + 0.12 * uav.battery_j)
+    fraction = planning_reserve(mavlink_fleet, 0.12)
+    problem = PlanningProblem.from_fleet(mavlink_fleet, reserve_fraction=fraction)
+    uav = mavlink_fleet.vehicle("uav1")
+    want = mavlink_fleet.reserve_j(uav) + 0.12 * uav.battery_j
+    assert problem.agent("uav1").reserve_j == pytest.approx(want)
 
 
 def test_speedup_default(mavlink_fleet: FleetConfig):

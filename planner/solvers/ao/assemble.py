@@ -74,8 +74,8 @@ def _ends(
     if kept and kept[-1].mode == "end":
         # The vehicle had ended earlier: it rests there until the new mission end.
         last = kept[-1]
-        rest = "wait" if vtype == "ugv" else ("dock" if last.host else "landed")
-        kept[-1] = replace(last, mode=rest)  # type: ignore[arg-type]
+        rest: Mode = "wait" if vtype == "ugv" else ("dock" if last.host else "landed")
+        kept[-1] = replace(last, mode=rest)
     return (*kept, Breakpoint(t_end, xy[0], xy[1], "end", host=host))
 
 
@@ -100,10 +100,10 @@ def assemble(
             uav_tl[u.id] = list(incumbent.vehicle(u.id).timeline)
             finish[u.id] = finish_time(incumbent.vehicle(u.id), rules.landing_time_s)
     covered: set[str] = set()
-    for u, tl in uav_tl.items():
-        if u in routes:
+    for uid, tl in uav_tl.items():
+        if uid in routes:
             tl = [*tl, replace(tl[-1], t=tl[-1].t + 1.0, mode="end")]
-        vp = VehiclePlan(u, "uav", 0.0, tuple(tl))
+        vp = VehiclePlan(uid, "uav", 0.0, tuple(tl))
         covered |= set(first_visits(segments_of(vp), tl[-1], ugvs, problem.sites, r))
     t_end = max([1e-3, *finish.values()])
     ugv_seen = {
@@ -122,16 +122,16 @@ def assemble(
     vehicles = []
     for vp in incumbent.vehicles:
         if vp.type == "ugv":
-            tl = _ends(vp.timeline, t_end, sim.position_at(vp.id, t_end), None, "ugv")
+            ended = _ends(vp.timeline, t_end, sim.position_at(vp.id, t_end), None, "ugv")
         elif vp.id in routes:
             last = uav_tl[vp.id][-1]
             host = last.host
             xy = sim.position_at(host, t_end) if host in ugvs else (last.x, last.y)
-            tl = _ends(uav_tl[vp.id], t_end, xy, host)
+            ended = _ends(uav_tl[vp.id], t_end, xy, host)
         else:
             host = sim.host_at(vp.id, t_end)
-            tl = _ends(vp.timeline, t_end, sim.position_at(vp.id, t_end), host)
-        vehicles.append(replace(vp, timeline=tl))
+            ended = _ends(vp.timeline, t_end, sim.position_at(vp.id, t_end), host)
+        vehicles.append(replace(vp, timeline=ended))
     draft = replace(
         incumbent,
         vehicles=tuple(vehicles),
@@ -140,5 +140,5 @@ def assemble(
         solvers=(),
         compute_total_s=0.0,
     )
-    new_sim = simulate(draft, problem.fleet, world)
+    new_sim = simulate(draft, problem.model)
     return replace(draft, coverage_time_s=new_sim.coverage_time_s)

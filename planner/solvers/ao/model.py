@@ -252,7 +252,7 @@ class AoModel:
             lits.append(self.x[k])
         return lits
 
-    def check(self, bound: float | None, timeout_s: float, extra: Sequence = ()) -> str:
+    def check(self, bound: float | None, timeout_s: float, extra: Sequence[z3.BoolRef] = ()) -> str:
         """Check under assumptions (a bound, fixed arcs), so learnt lemmas carry over."""
         lits = list(extra)
         if bound is not None:
@@ -286,13 +286,13 @@ class AoModel:
             )
 
         def true(b: z3.ExprRef) -> bool:
-            return z3.is_true(m.eval(b, model_completion=True))
+            return bool(z3.is_true(m.eval(b, model_completion=True)))
 
         start = next(i for i, n in enumerate(t.nodes) if n.kind == "start")
         visits, cur, ride_in = [], start, False
         for _ in range(len(t.nodes)):
             out = next((k for k in self.outs[cur] if true(self.x[k])), None)
-            splits = ()
+            splits: tuple[tuple[float, float], ...] = ()
             if out is not None and not t.arcs[out].ride:
                 splits = tuple(
                     (v, val(dv)) for dv, (v, _) in zip(self.split[cur], t.speeds, strict=True)

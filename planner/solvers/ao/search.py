@@ -9,14 +9,19 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
+
+import z3
 
 from planner.model.errors import PlanningError
 from planner.solvers.ao.data import AoRoute, AoTask
 from planner.solvers.ao.model import AoModel
 
 __all__ = ["solve_task"]
+
+# One check of the model: (phase, target, timeout_s, assumptions) -> "sat" | "unsat" | "unknown".
+_Run = Callable[[str, float, float, Sequence[z3.BoolRef]], str]
 
 
 def solve_task(task: AoTask, seconds: float, tol_s: float = 1.0) -> AoRoute | None:
@@ -27,7 +32,7 @@ def solve_task(task: AoTask, seconds: float, tol_s: float = 1.0) -> AoRoute | No
     checks: list[tuple[str, float, str, float]] = [("build", 0.0, "ok", time.monotonic() - t_build)]
     best: AoRoute | None = None
 
-    def run(phase: str, target: float, timeout_s: float, extra: Sequence = ()) -> str:
+    def run(phase: str, target: float, timeout_s: float, extra: Sequence[z3.BoolRef] = ()) -> str:
         t0 = time.monotonic()
         res = model.check(target if phase != "finish" else None, timeout_s, extra)
         checks.append((phase, round(target, 3), res, round(time.monotonic() - t0, 3)))
@@ -85,7 +90,9 @@ def solve_task(task: AoTask, seconds: float, tol_s: float = 1.0) -> AoRoute | No
     return replace(best, checks=tuple(checks))
 
 
-def _try_target(model: AoModel, best: AoRoute | None, target: float, deadline: float, run) -> str:
+def _try_target(
+    model: AoModel, best: AoRoute | None, target: float, deadline: float, run: _Run
+) -> str:
     """Moves for one target bound, cheapest first; "sat" leaves the model for `route()`."""
     route = [] if best is None else [(v.node, v.ride_in) for v in best.visits]
     for cand in _insertions(model, route, target)[:4]:
@@ -107,7 +114,9 @@ def _try_target(model: AoModel, best: AoRoute | None, target: float, deadline: f
     return "unknown"
 
 
-def _insertions(model: AoModel, route: list[tuple[int, bool]], target: float):
+def _insertions(
+    model: AoModel, route: list[tuple[int, bool]], target: float
+) -> list[list[tuple[int, bool]]]:
     """Routes that add the sites a bound of `target` requires, each at its cheapest place.
 
     With an extra charging stop (an unused charging depot copy) before the first one as a
@@ -152,7 +161,7 @@ def _insertions(model: AoModel, route: list[tuple[int, bool]], target: float):
     first = next((k for k, (n, _) in enumerate(out) if n not in {m for m, _ in route}), None)
     depots = [i for i, n in enumerate(t.nodes) if n.kind == "depot" and n.charges and i not in used]
     if first is not None and depots:
-        best_extra = None
+        best_extra: tuple[float, int, int] | None = None
         for k in range(first):
             (i, _), (j, ride) = out[k], out[k + 1]
             if ride or (t.nodes[i].kind == "rdv" and not out[k][1]):

@@ -9,7 +9,8 @@ import os
 import time
 from dataclasses import dataclass
 
-from planner.continuous.implementation import simulate
+from planner.continuous.implementation import Simulation, simulate
+from planner.continuous.verify import VerificationReport
 from planner.model.errors import VerificationFailed
 from planner.model.plan import Plan
 from planner.model.problem import PlanningProblem
@@ -43,7 +44,7 @@ class AoSolver:
         rejected: list[str] = []
         rounds = 0
         while budget.remaining() > self.reserve_s + self.min_round_s:
-            sim = simulate(best, problem.fleet, problem.world)
+            sim = simulate(best, problem.model)
             tasks = {
                 t.uav: t
                 for t in ao_tasks(problem, best, align_depot_charging=self.align_depot_charging)
@@ -103,11 +104,19 @@ class AoSolver:
                     out[futures[fut]] = r
         return out
 
-    def _best_candidate(self, problem, inc, sim, tasks, routes, rejected: list[str]):
+    def _best_candidate(
+        self,
+        problem: PlanningProblem,
+        inc: Plan,
+        sim: Simulation,
+        tasks: dict[str, AoTask],
+        routes: dict[str, AoRoute],
+        rejected: list[str],
+    ) -> tuple[Plan, VerificationReport] | None:
         """The best verified plan among all improved UAVs together and each alone."""
         subsets = [dict(routes)] if len(routes) > 1 else []
         subsets += [{u: r} for u, r in routes.items()]
-        plans = []
+        plans: list[Plan] = []
         for sub in subsets:
             plan = assemble(problem, inc, sim, tasks, sub)
             if plan is not None:

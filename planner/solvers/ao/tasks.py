@@ -18,8 +18,7 @@ from planner.continuous.implementation import (
     segments_of,
     simulate,
 )
-from planner.model.errors import PlanningError
-from planner.model.plan import Breakpoint, Plan, VehiclePlan
+from planner.model.plan import Breakpoint, Plan, TaskSitePoint, VehiclePlan
 from planner.model.problem import PlanningProblem
 from planner.solvers.ao.data import (
     COVER_MARGIN_M,
@@ -31,10 +30,14 @@ from planner.solvers.ao.data import (
     Arc,
     Node,
 )
+from vehicle_models.power import UavPowerCurve
+from vehicle_models.specs import UavSpec
 
 __all__ = ["ao_tasks", "finish_time", "first_visits"]
 
 _EPS = 1e-6
+
+_Intervals = tuple[tuple[float, float], ...]
 
 
 # Reading the incumbent --------------------------------------------------------
@@ -50,7 +53,13 @@ def finish_time(vp: VehiclePlan, landing_s: float) -> float:
     return 0.0
 
 
-def first_visits(segs: Iterable[Segment], end: Breakpoint, ugvs: set[str], sites, r: float):
+def first_visits(
+    segs: Iterable[Segment],
+    end: Breakpoint,
+    ugvs: set[str],
+    sites: Sequence[TaskSitePoint],
+    r: float,
+) -> dict[str, float]:
     """First time a vehicle's own implementation comes within r of each site."""
     out: dict[str, float] = {}
     for s in segs:
@@ -67,7 +76,7 @@ def first_visits(segs: Iterable[Segment], end: Breakpoint, ugvs: set[str], sites
     return out
 
 
-def _occupancy(sim: Simulation, others: Sequence[str], host: str, pads: int | None):
+def _occupancy(sim: Simulation, others: Sequence[str], host: str, pads: int | None) -> _Intervals:
     """Intervals in which the other UAVs take every pad of `host` (the last may be open)."""
     if pads is None:
         return ()
@@ -116,11 +125,11 @@ class _Book:
                 for ph in sim.ground_phases(w):
                     if ph.segment.mode == "dock" and ph.segment.host:
                         self.windows.setdefault(ph.segment.host, []).extend(ph.windows)
-        self.full = {
+        self.full: dict[str, _Intervals] = {
             d.id: _occupancy(sim, self.others, d.id, d.uav_pads) for d in problem.world.depots
         }
         for g in problem.ugvs:
-            pads = g.ugv.pads if g.ugv else 0
+            pads = g.spec.pads
             self.full[g.id] = _occupancy(sim, self.others, g.id, pads)
 
     def add(self, node: Node) -> int:
@@ -227,16 +236,14 @@ def ao_tasks(
     problem: PlanningProblem, incumbent: Plan, *, align_depot_charging: bool = True
 ) -> list[AoTask]:
     """Every UAV's AO problem against `incumbent` (the other vehicles fixed)."""
-    sim = simulate(incumbent, problem.fleet, problem.world)
+    sim = simulate(incumbent, problem.model)
     return [_task(problem, incumbent, sim, u.id, align_depot_charging) for u in problem.uavs]
 
 
 def _task(problem: PlanningProblem, inc: Plan, sim: Simulation, uav: str, align: bool) -> AoTask:
     rules, world = problem.rules, problem.world
-    agent = problem.agent(uav)
-    spec = agent.uav
-    if spec is None:
-        raise PlanningError(f"{uav} is not a UAV")
+    agent = problem.uav(uav)
+    spec = agent.spec
     ugvs = {g.id for g in problem.ugvs}
     r = world.visit_radius_m
     sites = problem.sites
@@ -280,9 +287,9 @@ def _task(problem: PlanningProblem, inc: Plan, sim: Simulation, uav: str, align:
     if not free_ground:
         # Waiting in the air costs Pe_a(0); a slower leg can be cheaper than dash-and-hover.
         speeds.add(min(vcap, _min_power_speed(spec.power, vcap)))
-        for s in segments_of(inc.vehicle(uav)):
-            if s.mode == "move" and s.speed > 0.5:
-                speeds.add(min(vcap, math.ceil(s.speed * 100.0) / 100.0))
+        for seg in segments_of(inc.vehicle(uav)):
+            if seg.mode == "move" and seg.speed > 0.5:
+                speeds.add(min(vcap, math.ceil(seg.speed * 100.0) / 100.0))
     speed_table = tuple((v, spec.power.power_w(v) / v) for v in sorted(speeds))
     nodes = tuple(book.nodes)
     wanted_sites = [s for s in sites if s.id in wanted]
@@ -319,27 +326,27 @@ def _task(problem: PlanningProblem, inc: Plan, sim: Simulation, uav: str, align:
     )
 
 
-def _min_power_speed(power, vcap: float) -> float:
+def _min_power_speed(power: UavPowerCurve, vcap: float) -> float:
     grid = [vcap * k / 200.0 for k in range(1, 201)]
     return min(grid, key=power.power_w)
 
 
-def _allowances(problem, sim: Simulation, inc: Plan, uav: str, charge_w: float):
+def _allowances(
+    problem: PlanningProblem, sim: Simulation, inc: Plan, uav: str, charge_w: float
+) -> tuple[tuple[str, float], ...]:
     """UGV energy: each UAV may draw at most its share of what the UGV's drive leaves over.
 
     The UGV's energy without any charging only falls, so the UGV never drops below its
     reserve if the UAVs' total charge is at most E0 - drive - reserve (divided by the
     charging efficiency). Draws are bounded by charge power times docked span.
     """
-    out = []
+    out: list[tuple[str, float]] = []
     eff = problem.rules.ugv_charge_efficiency
     for g in problem.ugvs:
-        spec = g.ugv
-        if spec is None:
-            continue
+        spec = g.spec
         drive = sum(spec.power.power_w(s.speed) * s.duration for s in sim.segments(g.id))
         head = (problem.start.vehicle(g.id).energy_j - drive - g.reserve_j) / eff
-        spans = {}
+        spans: dict[str, float] = {}
         for u in problem.uavs:
             segs = sim.segments(u.id)
             spans[u.id] = sum(s.duration for s in segs if s.mode == "dock" and s.host == g.id)
@@ -373,7 +380,16 @@ def _flight_ok(
     return not (a.kind == "rdv" and (a.host == b.host or b.gamma < a.gamma + d / 1e9 + lt))
 
 
-def _arcs(problem, sim, nodes, speeds, sites, horizon, spec, full) -> tuple[Arc, ...]:
+def _arcs(
+    problem: PlanningProblem,
+    sim: Simulation,
+    nodes: tuple[Node, ...],
+    speeds: tuple[tuple[float, float], ...],
+    sites: Sequence[TaskSitePoint],
+    horizon: float,
+    spec: UavSpec,
+    full: dict[str, _Intervals],
+) -> tuple[Arc, ...]:
     rules = problem.rules
     lt, tt = rules.landing_time_s, rules.takeoff_time_s
     vfast, jpm_min = speeds[-1][0], min(w for _, w in speeds)

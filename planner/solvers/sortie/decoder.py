@@ -50,9 +50,11 @@ from planner.solvers.sortie.model import (
     UGV_SPEED_MARGIN_MPS,
     XY,
     Decoded,
+    GroundBreakpoint,
     Haven,
     Launch,
     Routes,
+    UavBreakpoint,
     UavDecoded,
     UavState,
     UgvTrack,
@@ -60,6 +62,7 @@ from planner.solvers.sortie.model import (
     seg_dist,
 )
 from planner.solvers.sortie.planfile import plan_of, put
+from vehicle_models.fleet import Depot
 from vehicle_models.specs import UavSpec, UgvSpec
 
 __all__ = ["Decoder"]
@@ -68,6 +71,14 @@ _T_TOL = 1e-6
 _HAVEN_BUCKET_S = 5.0
 HOP_S = 20.0  # a hop from a pad onto a UGV standing next to it: take off, land
 _GROUND_PAD_S = 0.01  # a ground stay is never shorter than its landing and take-off
+
+# The cache keys: a sortie's haven estimate (UAV, last site or point, time bucket, UGV tracks)
+# and a decoded UAV (UAV, route, UGV routes, the pads other UAVs already occupy).
+_HavenKey = tuple[str, int | XY, int, *tuple[int, ...]]
+_UavKey = tuple[
+    str, tuple[int, ...], tuple[tuple[int, ...], ...], tuple[tuple[str, tuple[XY, ...]], ...]
+]
+_Occupancy = dict[str, list[tuple[float, float]]]  # host -> (start, end) of the docks on it
 
 
 class Decoder:
@@ -88,11 +99,7 @@ class Decoder:
         self.uav_ids = [a.id for a in self.agents if a.type == "uav"]
         self.order = [*self.ugv_ids, *self.uav_ids]
         self.index = {vid: i for i, vid in enumerate(self.order)}
-        fleet = problem.fleet
-        self.pads: dict[str, int | None] = {}
-        for v in fleet.vehicles:
-            if v.type == "ugv":
-                self.pads[v.id] = fleet.ugv_spec(v).pads
+        self.pads: dict[str, int | None] = {g.id: g.spec.pads for g in problem.ugvs}
         # Where the rules limit a UGV's speed while a UAV lands or takes off, or allow one
         # operation at a time, UAVs meet a UGV only where it has parked at the end of its route.
         self.parked_only = (
@@ -109,8 +116,8 @@ class Decoder:
             self._ugv_start_index[gid] = len(self._road_points)
             self._road_points.append((st.x, st.y))
         self._uav_params: dict[str, tuple[UavSpec, float, float, float]] = {}
-        self._uav_cache: dict[tuple, UavDecoded] = {}
-        self._haven_cache: dict[tuple, float] = {}  # type: ignore[type-arg]  # type: ignore[type-arg]
+        self._uav_cache: dict[_UavKey, UavDecoded] = {}
+        self._haven_cache: dict[_HavenKey, float] = {}
         self._ugv_cache: dict[tuple[str, tuple[int, ...]], UgvTrack] = {}
         self._paths = self.world.roads.paths_between(self._road_points, math.inf)
         self._path_sites: dict[tuple[int, int], frozenset[int]] = {}
@@ -137,10 +144,7 @@ class Decoder:
     # -- UGVs --------------------------------------------------------------------------------
 
     def _ugv_spec(self, gid: str) -> UgvSpec:
-        spec = self.problem.agent(gid).ugv
-        if spec is None:
-            raise ValueError(f"{gid} is not a UGV")
-        return spec
+        return self.problem.ugv(gid).spec
 
     def ugv_speed(self, gid: str) -> float:
         v = self._ugv_spec(gid).max_speed_mps
@@ -205,10 +209,8 @@ class Decoder:
         hit = self._uav_params.get(uid)
         if hit is not None:
             return hit
-        a = self.problem.agent(uid)
-        spec = a.uav
-        if spec is None:
-            raise ValueError(f"{uid} is not a UAV")
+        a = self.problem.uav(uid)
+        spec = a.spec
         v = spec.max_speed_mps - SPEED_MARGIN_MPS
         epm = spec.power.power_w(v) / v
         reserve = a.reserve_j + ENERGY_MARGIN * spec.capacity_j
@@ -295,15 +297,11 @@ class Decoder:
         # The haven after the sortie, priced at the end of a short time bucket. This is
         # only the decoder's estimate of what a launch needs: where the sortie really
         # ends is chosen by `_arrive`, which checks the exact energy.
-        key = (
-            uid,
-            sites[-1] if sites else here,
-            math.floor(t / _HAVEN_BUCKET_S),
-            *map(id, ugvs.values()),
-        )
+        bucket = math.floor(t / _HAVEN_BUCKET_S)
+        key: _HavenKey = (uid, sites[-1] if sites else here, bucket, *map(id, ugvs.values()))
         best = self._haven_cache.get(key)
         if best is None:
-            t_hi = (key[2] + 1) * _HAVEN_BUCKET_S
+            t_hi = (bucket + 1) * _HAVEN_BUCKET_S
             best = math.inf
             for dx, dy in self._depot_xy:
                 best = min(best, math.dist(here, (dx, dy)))
@@ -327,7 +325,7 @@ class Decoder:
         """Feasible ways to start a sortie."""
         spec = self._uav(uid)[0]
         r = self.rules
-        out = []
+        out: list[Launch] = []
         if st.where == "air":
             need, t_last, _ = self._sortie_need(uid, sites, st.p, st.t, ugvs)
             if st.e >= need:
@@ -337,7 +335,7 @@ class Decoder:
             "dock" if st.where in ("depot", "ugv") else ("landed" if r.off_pad_landing else "hover")
         )
         if st.where in ("depot", "landed"):
-            charges = st.where == "depot" and self.depots[st.host].charges_uavs  # type: ignore[index]
+            charges = st.where == "depot" and self.depots[st.on_host()].charges_uavs
             t_off = max(st.t, st.charge_from) + r.takeoff_time_s + _GROUND_PAD_S
             need, _, _ = self._sortie_need(uid, sites, st.p, t_off, ugvs)
             need += r.takeoff_energy_j
@@ -350,14 +348,16 @@ class Decoder:
             if e >= need:
                 _, t_last, _ = self._sortie_need(uid, sites, st.p, t_off, ugvs)
                 air = UavState(t_off, st.p, e - r.takeoff_energy_j, "air")
-                bps = [(st.t, st.p, ground_mode, st.host if st.where == "depot" else None)]
+                bps: list[GroundBreakpoint] = [
+                    (st.t, st.p, ground_mode, st.host if st.where == "depot" else None)
+                ]
                 out.append((t_last, bps, air, None))
             for g in ugvs.values():
                 board = self._board(uid, st, g, ground_mode, sites, ugvs, occ)
                 if board is not None:
                     out.append(board)
         elif st.where == "ugv":
-            g = ugvs[st.host]  # type: ignore[index]
+            g = ugvs[st.on_host()]
             ride = self._ride(uid, st, sites, g, ugvs, occ)
             if ride is not None:
                 out.append(ride)
@@ -400,7 +400,10 @@ class Decoder:
             return None
         t_last, bps, air, host = ride
         host_here = st.host if st.where == "depot" else None
-        hop = [(st.t, st.p, ground_mode, host_here), (t_air, st.p, "move", None)]
+        hop: list[GroundBreakpoint] = [
+            (st.t, st.p, ground_mode, host_here),
+            (t_air, st.p, "move", None),
+        ]
         return (t_last, [*hop, *bps], air, host)
 
     def _ride(
@@ -454,7 +457,7 @@ class Decoder:
         _, e = margin(found)
         p = g.pos(found)
         _, t_last, _ = self._sortie_need(uid, sites, p, found, ugvs)
-        bps = [(st.t, g.pos(st.t), "dock", g.id)]
+        bps: list[GroundBreakpoint] = [(st.t, g.pos(st.t), "dock", g.id)]
         return (t_last, bps, UavState(found, p, e, "air"), g.id)
 
     def _arrive(
@@ -494,13 +497,14 @@ class Decoder:
         sorties: list[list[int]] = [
             list(grp) for k, grp in itertools.groupby(route, key=lambda s: s == BREAK) if not k
         ]
-        bps: list[tuple[float, XY, Mode, str | None, int | None]] = []
+        bps: list[UavBreakpoint] = []
         docks: list[tuple[str, float, float]] = []
         gains: dict[str, float] = {}
         covered: set[int] = set()
         cuts = 0
         feasible = True
-        first_mode: Mode = {"depot": "dock", "ugv": "dock", "air": "move"}.get(st.where, "landed")
+        first_modes: dict[str, Mode] = {"depot": "dock", "ugv": "dock", "air": "move"}
+        first_mode = first_modes.get(st.where, "landed")
         bps.append((0.0, st.p, first_mode, st.host if first_mode == "dock" else None, None))
         k = 0
         while k < len(sorties):
@@ -523,7 +527,7 @@ class Decoder:
                 docks.append((ride, on, air.t))
                 gains[ride] = gains.get(ride, 0.0) + max(0.0, air.e + r.takeoff_energy_j - st.e)
             elif st.where == "depot":
-                docks.append((st.host, st.t, air.t))  # type: ignore[arg-type]
+                docks.append((st.on_host(), st.t, air.t))
             put(bps, (air.t, air.p, "move", None, None))
             here, t, e = air.p, air.t, air.e
             for s in sites:
@@ -563,9 +567,10 @@ class Decoder:
             k += 1
         end_t = st.t + (r.landing_time_s if st.where != "air" else 0.0)
         if st.where in ("depot", "ugv"):
-            docks.append((st.host, st.t, math.inf))  # type: ignore[arg-type]
+            end_host = st.on_host()
+            docks.append((end_host, st.t, math.inf))
             if st.where == "ugv":
-                gains[st.host] = gains.get(st.host, 0.0) + spec.capacity_j - st.e  # type: ignore[index]
+                gains[end_host] = gains.get(end_host, 0.0) + spec.capacity_j - st.e
         if not sorties and st.where in ("air", "landed"):
             havens = self._arrive(uid, replace(st, where="air"), ugvs, occ, charging=False)
             if havens:
@@ -589,11 +594,25 @@ class Decoder:
             charge_from=h.t_land + self.rules.landing_time_s,
         )
 
-    def _best_launch(self, uid, st, sites, ugvs, occ):  # type: ignore[no-untyped-def]
+    def _best_launch(
+        self,
+        uid: str,
+        st: UavState,
+        sites: Sequence[int],
+        ugvs: dict[str, UgvTrack],
+        occ: _Occupancy,
+    ) -> Launch | None:
         options = self._launches(uid, st, sites, ugvs, occ)
         return min(options, key=lambda o: o[0]) if options else None
 
-    def _longest_prefix(self, uid, st, sites, ugvs, occ) -> int:  # type: ignore[no-untyped-def]
+    def _longest_prefix(
+        self,
+        uid: str,
+        st: UavState,
+        sites: Sequence[int],
+        ugvs: dict[str, UgvTrack],
+        occ: _Occupancy,
+    ) -> int:
         lo, hi = 0, len(sites)  # lo feasible (0 trivially), hi infeasible
         while hi - lo > 1:
             mid = (lo + hi) // 2
@@ -617,13 +636,13 @@ class Decoder:
         ugv_key = tuple(cand.routes[self.index[g]] for g in self.ugv_ids)
         for uid in self.uav_ids:
             route = cand.routes[self.index[uid]]
-            key = (uid, route, ugv_key, tuple((h, tuple(v)) for h, v in sorted(occ.items())))
-            out = self._uav_cache.get(key)
+            uav_key = (uid, route, ugv_key, tuple((h, tuple(v)) for h, v in sorted(occ.items())))
+            out = self._uav_cache.get(uav_key)
             if out is None:
                 out = self.decode_uav(uid, route, ugvs, occ)
                 if len(self._uav_cache) > 50000:
                     self._uav_cache.clear()
-                self._uav_cache[key] = out
+                self._uav_cache[uav_key] = out
             uavs[uid] = out
             for host, a, b in out.docks:
                 occ.setdefault(host, []).append((a, b))
@@ -650,7 +669,9 @@ class Decoder:
         return plan_of(self.problem, dec)
 
 
-def _initial_state(s0: VehicleState, depots: dict, ugvs: dict[str, UgvTrack]) -> UavState:  # type: ignore[type-arg]
+def _initial_state(
+    s0: VehicleState, depots: dict[str, Depot], ugvs: dict[str, UgvTrack]
+) -> UavState:
     p = (s0.x, s0.y)
     if s0.airborne:
         return UavState(0.0, p, s0.energy_j, "air")

@@ -7,11 +7,27 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from planner.model.errors import InfeasibleError
 from planner.model.plan import Mode
 
-__all__ = ["BREAK", "Decoded", "Haven", "Launch", "Routes", "UavDecoded", "UavState", "UgvTrack"]
+__all__ = [
+    "BREAK",
+    "Decoded",
+    "GroundBreakpoint",
+    "Haven",
+    "Launch",
+    "Routes",
+    "UavBreakpoint",
+    "UavDecoded",
+    "UavState",
+    "UgvTrack",
+]
 
 XY = tuple[float, float]
+UavBreakpoint = tuple[float, XY, Mode, str | None, int | None]
+"""A decoded UAV breakpoint: t, p, mode, host, site."""
+GroundBreakpoint = tuple[float, XY, Mode, str | None]
+"""A breakpoint before a sortie's launch: t, p, mode, host."""
 BREAK = -1  # in a UAV's route: recharge between the sites before and after
 SPEED_MARGIN_MPS = 0.02  # plan times are rounded to 1 ms
 ENERGY_MARGIN = 0.002  # of a UAV's capacity, kept back from every sortie
@@ -67,11 +83,17 @@ class UavState:
     host: str | None = None
     charge_from: float = 0.0  # when charging may start (after a landing window)
 
+    def on_host(self) -> str:
+        """The depot or UGV that a UAV on a depot or aboard a UGV stands on."""
+        if self.host is None:
+            raise InfeasibleError(f"a UAV on a {self.where} at t = {self.t:.1f} s has no host")
+        return self.host
+
 
 @dataclass
 class UavDecoded:
     id: str
-    bps: list[tuple[float, XY, Mode, str | None, int | None]]  # t, p, mode, host, site
+    bps: list[UavBreakpoint]
     end_t: float
     docks: list[tuple[str, float, float]]  # host, t0, t1 (t1 = inf: to the end)
     gains: dict[str, float]  # UGV id -> energy the UAV took from it
@@ -106,7 +128,7 @@ class Decoded:
         return self.mission_s + 1e5 * len(self.uncovered) + penalty + TIE_WEIGHT * finish
 
 
-Launch = tuple[float, list[tuple[float, XY, Mode, str | None]], "UavState", str | None]
+Launch = tuple[float, list[GroundBreakpoint], UavState, str | None]
 """(time of the sortie's last site, ground breakpoints before it, airborne state, ride host)."""
 
 

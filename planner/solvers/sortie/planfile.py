@@ -7,9 +7,9 @@ from collections.abc import Iterable
 from dataclasses import replace
 
 from planner.continuous.implementation import simulate
-from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan
+from planner.model.plan import Breakpoint, Plan, VehiclePlan
 from planner.model.problem import PlanningProblem
-from planner.solvers.sortie.model import XY, Decoded
+from planner.solvers.sortie.model import XY, Decoded, UavBreakpoint
 
 __all__ = ["ceil_ms", "plan_of", "put"]
 
@@ -21,13 +21,15 @@ def plan_of(problem: PlanningProblem, dec: Decoded) -> Plan:
     ids = {v.id for v in problem.start.vehicles}
     t_end = ceil_ms(max(dec.mission_s, 1e-3)) + 0.05  # room for the rounding below
     vehicles: list[VehiclePlan] = []
-    for v in problem.fleet.vehicles:
+    for v in problem.agents:
         if v.id not in ids:
             continue
         start = problem.start.vehicle(v.id)
         if v.id in dec.ugvs:
             g = dec.ugvs[v.id]
-            pts = [(t, p, "move", None, None) for t, p in zip(g.ts, g.ps, strict=True)]
+            pts: list[UavBreakpoint] = [
+                (t, p, "move", None, None) for t, p in zip(g.ts, g.ps, strict=True)
+            ]
             t_last, p_last, *_ = pts[-1]
             pts[-1] = (t_last, p_last, "wait", None, None)
             tl = _timeline(pts, t_end)
@@ -49,22 +51,18 @@ def plan_of(problem: PlanningProblem, dec: Decoded) -> Plan:
         mission_time_s=t_end,
         coverage_time_s=None,
     )
-    sim = simulate(draft, problem.fleet, problem.world)
+    sim = simulate(draft, problem.model)
     return replace(draft, coverage_time_s=sim.coverage_time_s, mission_time_s=sim.mission_time_s)
 
 
-def put(bps: list, bp: tuple) -> None:  # type: ignore[type-arg]
-    """Append a breakpoint; one at the same instant replaces the previous one."""
+def put(bps: list[UavBreakpoint], bp: UavBreakpoint) -> None:
+    """Append a breakpoint; one at the same instant replaces the previous one (keeps its site)."""
     if bps and bp[0] <= bps[-1][0] + _T_TOL:
         t_prev = bps[-1][0]
-        site = (
-            bp[4]
-            if len(bp) > 4 and bp[4] is not None
-            else (bps[-1][4] if len(bps[-1]) > 4 else None)
-        )
+        site = bp[4] if bp[4] is not None else bps[-1][4]
         bps[-1] = (max(t_prev, bp[0]), bp[1], bp[2], bp[3], site)
         return
-    bps.append(bp if len(bp) == 5 else (*bp, None))
+    bps.append(bp)
 
 
 def ceil_ms(t: float) -> float:
@@ -72,7 +70,7 @@ def ceil_ms(t: float) -> float:
 
 
 def _timeline(
-    pts: Iterable[tuple[float, XY, Mode, str | None, int | None]],
+    pts: Iterable[UavBreakpoint],
     t_end: float,
     end_at: XY | None = None,
 ) -> tuple[Breakpoint, ...]:

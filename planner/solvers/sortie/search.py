@@ -26,6 +26,7 @@ import contextlib
 import math
 import random
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from planner.continuous.implementation import first_within, simulate
@@ -114,9 +115,7 @@ class _Search:
         self.lanes = 1
         n = len(decoder.sites)
         xy = decoder.site_xy
-        self.near = [
-            sorted(range(n), key=lambda j, i=i: math.dist(xy[i], xy[j]))[1:6] for i in range(n)
-        ]
+        self.near = [_nearest_sites(xy, n, i) for i in range(n)]
         self._road = decoder.world.roads.distances_between(
             [*xy, *(decoder.problem.start.vehicle(g).position for g in decoder.ugv_ids)]
         )
@@ -185,9 +184,9 @@ class _Search:
             picks.append(self.rng.choice(options[_CANDIDATES:]))
         best: tuple[float, Routes] | None = None
         for _, j, i in picks:
-            route = list(cand.routes[j])
-            route.insert(i, s)
-            nxt = cand.with_route(j, route)
+            longer = list(cand.routes[j])
+            longer.insert(i, s)
+            nxt = cand.with_route(j, longer)
             c = self.eval(nxt).cost
             if best is None or c < best[0]:
                 best = (c, nxt)
@@ -228,9 +227,9 @@ class _Search:
                     set(real[-k:]) if self.rng.random() < 0.5 else set(self.rng.sample(real, k))
                 )
                 routes[j] = [s for s in routes[j] if s not in targets]
-                removed = list(targets)
-                self.rng.shuffle(removed)
-                return Routes(tuple(tuple(_squeeze(_trim(x))) for x in routes)), removed
+                taken = list(targets)
+                self.rng.shuffle(taken)
+                return Routes(tuple(tuple(_squeeze(_trim(x))) for x in routes)), taken
         removed: list[int] = []
         uav_rows = [self.d.index[u] for u in self.d.uav_ids]
         if kind < 0.1 and uav_rows:
@@ -297,8 +296,12 @@ class _Search:
             kept = self.insert(kept, s)
         return self.eval(kept)
 
-    def run(  # type: ignore[no-untyped-def]
-        self, starts: list[Decoded], deadline: float, stopped, max_moves: int | None = None
+    def run(
+        self,
+        starts: list[Decoded],
+        deadline: float,
+        stopped: Callable[[], bool],
+        max_moves: int | None = None,
     ) -> None:
         """Simulated-annealing LNS in independent lanes, one per start, taken in turn.
 
@@ -356,6 +359,11 @@ class _Lane:
         self.best = self.current.cost
 
 
+def _nearest_sites(xy: Sequence[XY], n: int, i: int) -> list[int]:
+    """The five sites nearest to site i among the first n (i itself sorts first)."""
+    return sorted(range(n), key=lambda j: math.dist(xy[i], xy[j]))[1:6]
+
+
 def _trim(route: list[int]) -> list[int]:
     """No route starts or ends with a recharge break."""
     while route and route[0] == BREAK:
@@ -380,7 +388,7 @@ def routes_of_plan(decoder: Decoder, plan: Plan) -> Routes:
     A UAV's route is cut (BREAK) wherever it was on the ground between two of its sites.
     """
     problem = decoder.problem
-    sim = simulate(plan, problem.fleet, problem.world)
+    sim = simulate(plan, problem.model)
     radius = decoder.radius
     first: dict[int, tuple[float, str]] = {}
     for vid in decoder.order:

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import z3
 
-from planner.discrete.system import SampledSystem, Sweep
+from planner.discrete.system import SampledSystem, Sweep, UavLevels
 from planner.discrete.trajectory import (
     DiscreteTrajectory,
     UavAction,
@@ -99,10 +99,10 @@ def _never() -> bool:
 _TAKE_IN_TIMEOUT_MS = 600_000  # a safety net only: taking in a boundary takes ~0.07 s
 
 
-def _flatten(args: tuple[object, ...]) -> list[z3.BoolRef]:
+def _flatten(args: tuple[z3.BoolRef | Sequence[z3.BoolRef], ...]) -> list[z3.BoolRef]:
     if len(args) == 1 and isinstance(args[0], (list, tuple)):
         return list(args[0])
-    return list(args)  # type: ignore[arg-type]
+    return list(args)
 
 
 @dataclass(frozen=True, slots=True)
@@ -250,7 +250,7 @@ class _Model:
         groups: dict[tuple[object, ...], list[str]] = {}
         for a in s.problem.uavs:
             st = s.problem.start.vehicle(a.id)
-            key = (a.uav, a.reserve_j, s.start_node[a.id], s.uav_levels[a.id].start, st.host)
+            key = (a.spec, a.reserve_j, s.start_node[a.id], s.uav_levels[a.id].start, st.host)
             groups.setdefault(key, []).append(a.id)
         self.symmetric = [g for g in groups.values() if len(g) > 1]
 
@@ -326,7 +326,7 @@ class _Model:
             self._ugv_step(g, k, run)
         # Pads: a UGV carries at most its pad count; a depot at most its uav_pads.
         for g in self.ugvs:
-            pads = s.problem.agent(g).ugv.pads  # type: ignore[union-attr]
+            pads = s.problem.ugv(g).spec.pads
             add(z3.AtMost(*[self.dock[(u, g)][k] for u in self.uavs], pads))
         for d in s.problem.world.depots:
             if d.uav_pads is not None:
@@ -440,11 +440,11 @@ class _Model:
         self.sweep_edges[u].append(edges)
 
     def _charge(
-        self, guard: z3.BoolRef, b0: z3.ArithRef, b1: z3.ArithRef, lv: object, shift: int = 0
+        self, guard: z3.BoolRef, b0: z3.ArithRef, b1: z3.ArithRef, lv: UavLevels, shift: int = 0
     ) -> None:
         """b1 <= table[b0] - shift, the exact floor of one charging step (Eq. aircharge)."""
-        table = lv.charge_table  # type: ignore[attr-defined]
-        gain = lv.charge_gain  # type: ignore[attr-defined]
+        table = lv.charge_table
+        gain = lv.charge_gain
         add = self.solver.add
         add(_implies(guard, b1 <= b0 + gain - shift))
         n = len(table) - 1
@@ -611,7 +611,7 @@ class _Model:
             )
 
         def val(x: z3.ArithRef) -> int:
-            return m.eval(x, model_completion=True).as_long()  # type: ignore[attr-defined]
+            return int(m.eval(x, model_completion=True).as_long())
 
         uav: dict[str, tuple[UavStep, ...]] = {}
         for u in self.uavs:

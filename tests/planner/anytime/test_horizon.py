@@ -26,7 +26,7 @@ def test_retime_is_verified_and_not_worse(corridor):
     """Re-timing the TDO plan keeps every site and the checks, and ends no later."""
     problem, tdo = corridor
     fast = retime(tdo, problem)
-    report = verify(fast, problem.fleet, problem.world)
+    report = verify(fast, problem.model)
     assert report.ok, report.violations
     assert fast.mission_time_s <= tdo.mission_time_s
     assert set(report.visit_times) >= {s.id for s in problem.sites}
@@ -38,17 +38,17 @@ def test_retime_on_small_scenarios(seed):
     problem = PlanningProblem.from_fleet(small_fleet(seed))
     tdo = TdoSolver().solve(problem, Budget.seconds(2)).plan
     fast = retime(tdo, problem)
-    assert verify(fast, problem.fleet, problem.world).ok
+    assert verify(fast, problem.model).ok
     assert fast.mission_time_s <= tdo.mission_time_s + 1e-6
 
 
 def test_shifted_incumbent_stays_feasible(corridor):
     """Theorem 3 in practice: the incumbent shifted by a step verifies for the sites left."""
     problem, tdo = corridor
-    sim = simulate(tdo, problem.fleet, problem.world)
+    sim = simulate(tdo, problem.model)
     left = [s.id for s in problem.sites if sim.visit_times.get(s.id, 1e9) > 300]
     shifted = shift_plan(tdo, problem, 300.0, left)
-    assert verify(shifted, problem.fleet, problem.world).ok
+    assert verify(shifted, problem.model).ok
     assert shifted.mission_time_s <= tdo.mission_time_s - 300 + 1e-3
 
 
@@ -70,7 +70,7 @@ def test_shrinking_horizon_completes_on_corridor():
     """Algorithm 2 on arl-corridor reaches every site visited and every UAV landed, verified."""
     problem = PlanningProblem.from_fleet(load_fleet(ROOT / "configs/fleet.yaml"))
     result = shrinking_horizon(problem, make_solvers(["tdo", "retime"]), step_s=300, budget_s=2)
-    report = verify(result.executed, problem.fleet, problem.world)
+    report = verify(result.executed, problem.model)
     assert report.ok, report.violations
     assert set(report.visit_times) >= {s.id for s in problem.sites}
     assert result.steps[0].sites_left == len(problem.sites)
@@ -81,7 +81,7 @@ def test_shrinking_horizon_on_small_scenarios(seed):
     """Algorithm 2 on small generated maps finishes with a verified executed plan."""
     problem = PlanningProblem.from_fleet(small_fleet(seed))
     result = shrinking_horizon(problem, make_solvers(["tdo", "retime"]), step_s=300, budget_s=1.5)
-    assert verify(result.executed, problem.fleet, problem.world).ok
+    assert verify(result.executed, problem.model).ok
 
 
 @pytest.mark.parametrize("seed", range(2))
@@ -90,9 +90,9 @@ def test_steps_never_end_inside_a_landing_or_take_off_window(seed):
     run on to the window's end; the executed plan of short steps is verified."""
     problem = PlanningProblem.from_fleet(small_fleet(seed, strict=True))
     result = shrinking_horizon(problem, make_solvers(["greedy", "sortie"]), step_s=60, budget_s=1.5)
-    report = verify(result.executed, problem.fleet, problem.world)
+    report = verify(result.executed, problem.model)
     assert report.ok, report.violations
-    sim = simulate(result.executed, problem.fleet, problem.world)
+    sim = simulate(result.executed, problem.model)
     windows = [w for u in sim.uav_specs for ph in sim.ground_phases(u) for w in ph.windows]
     assert windows  # the UAVs did land and take off
     for step in result.steps:

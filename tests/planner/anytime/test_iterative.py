@@ -55,7 +55,7 @@ def test_stop_at_a_random_moment(corridor, seed, chain, budget):
     worker.join(60)
     assert not worker.is_alive(), "the chain did not stop"
     result = out["result"]
-    assert verify(result.plan, corridor.fleet, corridor.world).ok
+    assert verify(result.plan, corridor.model).ok
     assert result.compute_s < budget
 
 

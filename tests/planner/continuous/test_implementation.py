@@ -8,6 +8,7 @@ import pytest
 
 from planner.continuous.implementation import Simulation, simulate
 from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan
+from planner.model.problem import PlanningModel
 from planner.model.world import World
 from tests.paths import CONFIGS
 from vehicle_models.fleet import FleetConfig, load_fleet
@@ -46,7 +47,7 @@ def run(world_of: tuple[FleetConfig, World], *vehicles: VehiclePlan) -> Simulati
     fleet, world = world_of
     end = max(v.end_time for v in vehicles)
     plan = Plan("test", 39.5, -76.7, (), tuple(vehicles), end, None)
-    return simulate(plan, fleet, world)
+    return simulate(plan, PlanningModel.from_fleet(fleet, world))
 
 
 def east(d: float) -> tuple[float, float]:
@@ -242,11 +243,11 @@ def test_mission_and_coverage_times(paper: tuple[FleetConfig, World]) -> None:
     at_b = tuple(s for s in world.task_sites if math.dist((s.x, s.y), B) < 1.0)
     assert len(at_b) == 1
     plan = Plan("t", 39.5, -76.7, at_b, (ugv, uav), duration, None)
-    sim = simulate(plan, fleet, world)
+    sim = simulate(plan, PlanningModel.from_fleet(fleet, world))
     assert sim.mission_time_s == pytest.approx(duration)
     assert sim.coverage_time_s == 0.0  # the site at depot B, where both start
     plan_far = Plan("t", 39.5, -76.7, world.task_sites, (ugv, uav), duration, None)
-    assert simulate(plan_far, fleet, world).coverage_time_s is None
+    assert simulate(plan_far, PlanningModel.from_fleet(fleet, world)).coverage_time_s is None
 
 
 def test_negative_time_is_rejected(paper: tuple[FleetConfig, World]) -> None:

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from planner.continuous.implementation import simulate
 from planner.continuous.verify import VerificationReport, ViolationKind, verify
 from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan
-from planner.model.problem import PlanningProblem
+from planner.model.problem import PlanningModel, PlanningProblem
 from planner.model.world import World
 from tests.paths import DATA
 from vehicle_models.fleet import FleetConfig, parse_fleet
@@ -108,7 +108,9 @@ def plan_of(vehicles: dict[str, VehiclePlan], world: World, **kw: Any) -> Plan:
 
 def check(world_of: tuple[FleetConfig, World], **changes: VehiclePlan) -> VerificationReport:
     fleet, world = world_of
-    return verify(plan_of({**base_vehicles(), **changes}, world), fleet, world)
+    return verify(
+        plan_of({**base_vehicles(), **changes}, world), PlanningModel.from_fleet(fleet, world)
+    )
 
 
 def test_valid_hand_plan_passes(tiny: tuple[FleetConfig, World]) -> None:
@@ -129,7 +131,7 @@ def test_too_fast(tiny: tuple[FleetConfig, World]) -> None:
     fast = replace(v, timeline=(*tl[:2], replace(tl[2], t=270.0), *tl[3:]))
     fleet, world = tiny
     plan = plan_of({**base_vehicles(), "uav1": fast}, world, coverage_time_s=268.0)
-    report = verify(plan, fleet, world)
+    report = verify(plan, PlanningModel.from_fleet(fleet, world))
     assert report.kinds() == {K.SPEED}
     assert report.violations[0].t == 250.0
     assert report.summary().startswith("infeasible (1 violations: SPEED x1)")
@@ -142,7 +144,7 @@ def test_speed_tolerance_is_one_centimetre(tiny: tuple[FleetConfig, World]) -> N
         far = (D[0] + 1600 + extra, D[1])
         uav = vp("uav2", bp(0, D, "move"), bp(100, far, "move"), bp(200, D, "end"))
         plan = plan_of({**base_vehicles(), "uav2": uav}, world)
-        assert (K.SPEED in verify(plan, fleet, world).kinds()) is not ok
+        assert (K.SPEED in verify(plan, PlanningModel.from_fleet(fleet, world)).kinds()) is not ok
 
 
 def test_off_road_corner_cut(tiny: tuple[FleetConfig, World]) -> None:
@@ -188,7 +190,9 @@ def test_reserve_is_enforced() -> None:
     fleet = parse_fleet(data)
     world = World.from_fleet(fleet)
     uav = vp("uav2", bp(0, D, "landed"), bp(400, D, "end"), energy=0.15 * FULL)
-    report = verify(plan_of({**base_vehicles(), "uav2": uav}, world), fleet, world)
+    report = verify(
+        plan_of({**base_vehicles(), "uav2": uav}, world), PlanningModel.from_fleet(fleet, world)
+    )
     assert report.kinds() == {K.ENERGY}
 
 
@@ -197,7 +201,7 @@ def test_missed_site(tiny: tuple[FleetConfig, World]) -> None:
     uav = vp("uav1", bp(0, D, "dock", "ugv1"), bp(400, CORNER, "end"))
     fleet, world = tiny
     plan = plan_of({**base_vehicles(), "uav1": uav}, world, coverage_time_s=None)
-    report = verify(plan, fleet, world)
+    report = verify(plan, PlanningModel.from_fleet(fleet, world))
     assert report.kinds() == {K.SITE_MISSED}
     assert "s3" in report.violations[0].message
     assert report.coverage_time_s is None
@@ -219,7 +223,7 @@ def test_depot_pads_are_counted(tiny: tuple[FleetConfig, World]) -> None:
     data["depots"][0]["uav_pads"] = 1
     fleet = parse_fleet(data)
     world = World.from_fleet(fleet)
-    report = verify(plan_of(base_vehicles(), world), fleet, world)
+    report = verify(plan_of(base_vehicles(), world), PlanningModel.from_fleet(fleet, world))
     assert report.kinds() == {K.PAD_CAPACITY}
     assert report.violations[0].vehicle == "D"
 
@@ -270,7 +274,7 @@ def test_stated_times(
     """Mission and coverage times must match the simulation within 0.5 s."""
     fleet, world = tiny
     plan = plan_of(base_vehicles(), world, mission_time_s=mission, coverage_time_s=coverage)
-    report = verify(plan, fleet, world)
+    report = verify(plan, PlanningModel.from_fleet(fleet, world))
     assert report.kinds() == (set() if ok else {K.TIMES})
 
 
@@ -292,7 +296,7 @@ def test_vehicles_match_the_fleet(tiny: tuple[FleetConfig, World]) -> None:
     del vehicles["uav3"]
     vehicles["uav9"] = parked("uav9")
     vehicles["uav2"] = VehiclePlan("uav2", "ugv", 1e6, (bp(0, D, "wait"), bp(400, D, "end")))
-    report = verify(plan_of(vehicles, world), fleet, world)
+    report = verify(plan_of(vehicles, world), PlanningModel.from_fleet(fleet, world))
     assert report.kinds() == {K.VEHICLES}
     assert {x.vehicle for x in report.violations} == {"uav3", "uav9", "uav2"}
 
@@ -388,13 +392,19 @@ def test_a_uav_standing_at_the_start_stands_its_take_off_window(
         plan = plan_of({**base_vehicles(), "uav2": uav2}, world)
         start = PlanningProblem.from_fleet(fleet, world).start
         found = [
-            x for x in verify(plan, fleet, world, start).violations if "at the start" in x.message
+            x
+            for x in verify(plan, PlanningModel.from_fleet(fleet, world), start).violations
+            if "at the start" in x.message
         ]
         assert [(x.vehicle, x.t) for x in found] == (
             [("uav2", 0.0)] if (rules, first) == ("strict", "move") else []
         )
         # Without the start state the file is read as it stands.
-        assert not [x for x in verify(plan, fleet, world).violations if "at the start" in x.message]
+        assert not [
+            x
+            for x in verify(plan, PlanningModel.from_fleet(fleet, world)).violations
+            if "at the start" in x.message
+        ]
 
 
 def test_verify_never_raises_on_a_nonsense_plan(tiny: tuple[FleetConfig, World]) -> None:
@@ -405,7 +415,9 @@ def test_verify_never_raises_on_a_nonsense_plan(tiny: tuple[FleetConfig, World])
         "uav1": vp("uav1", bp(0, (-50, 3000), "dock", "uav2"), bp(5, (9, 9), "end"), energy=-5.0),
         "uav2": vp("uav2", bp(0, D, "landed"), bp(1e6, D, "end")),
     }
-    report = verify(plan_of(junk, world, coverage_time_s=None), fleet, world)
+    report = verify(
+        plan_of(junk, world, coverage_time_s=None), PlanningModel.from_fleet(fleet, world)
+    )
     assert not report.ok
     assert {
         K.SPEED,
@@ -462,7 +474,7 @@ def test_min_energy_is_the_hand_integrated_sum(
     assume(used < FULL)
     timeline += [bp(t, here, "dock", "D"), bp(t + dock_s, here, "end")]
     plan = Plan("solo", 39.5, -76.7, (), (vp("uav1", *timeline),), t + dock_s, 0.0)
-    report = verify(plan, fleet, world)
+    report = verify(plan, PlanningModel.from_fleet(fleet, world))
     assert report.ok, report.violations
     assert report.min_energy_j["uav1"] == pytest.approx(FULL - used, rel=1e-9, abs=1e-6)
 
@@ -472,7 +484,7 @@ def test_plan_file_fixture_verifies(tiny: tuple[FleetConfig, World]) -> None:
     fleet, world = tiny
     plan = Plan.load(DATA / "tiny-plan.json")
     assert plan == Plan.loads(plan_of(base_vehicles(), world).dumps())
-    report = verify(plan, fleet, world)
+    report = verify(plan, PlanningModel.from_fleet(fleet, world))
     assert report.ok, report.violations
     assert report.coverage_time_s == pytest.approx(295.0)
 
@@ -511,8 +523,8 @@ def test_verify_never_raises_on_random_plans(
     fleet = tiny_fleet(**rules)
     world = World.from_fleet(fleet)
     plan = plan_of({"ugv1": ugv, "uav1": uav1, "uav2": uav2}, world, coverage_time_s=None)
-    report = verify(plan, fleet, world)
+    report = verify(plan, PlanningModel.from_fleet(fleet, world))
     assert report.ok == (not report.violations)
     assert K.VEHICLES in report.kinds()  # uav3 is missing from every random plan
-    state = simulate(plan, fleet, world).state_at(probe)
+    state = simulate(plan, PlanningModel.from_fleet(fleet, world)).state_at(probe)
     assert {v.id for v in state.vehicles} == {"ugv1", "uav1", "uav2"}

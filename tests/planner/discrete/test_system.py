@@ -137,7 +137,7 @@ def test_discrete_energy_never_exceeds_continuous(strict, seed, choices):
     traj = _random_trajectory(system, choices)
     assert transition_errors(traj) == []
     plan = trajectory_to_plan(traj, trim=False)
-    sim = simulate(plan, system.problem.fleet, system.problem.world)
+    sim = simulate(plan, system.problem.model)
     step = system.step_s
     for vid, steps in [*traj.uav.items(), *traj.ugv.items()]:
         unit = (system.uav_levels.get(vid) or system.ugv_levels[vid]).unit_j

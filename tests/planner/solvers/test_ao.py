@@ -49,10 +49,10 @@ def test_corridor_never_worse_and_verified(corridor):
     problem, incumbent = corridor
     result = AoSolver().solve(problem, Budget.seconds(14), incumbent)
     plan = result.plan
-    assert verify(plan, problem.fleet, problem.world).ok
+    assert verify(plan, problem.model).ok
     assert plan.mission_time_s <= incumbent.mission_time_s
     assert all(abs(v.end_time - plan.mission_time_s) < 1e-6 for v in plan.vehicles)
-    assert verify(Plan.loads(plan.dumps()), problem.fleet, problem.world).ok  # the file, too
+    assert verify(Plan.loads(plan.dumps()), problem.model).ok  # the file, too
     gain = incumbent.mission_time_s - plan.mission_time_s
     print(
         f"AO on arl-corridor: {incumbent.mission_time_s:.0f} s -> {plan.mission_time_s:.0f} s "
@@ -67,7 +67,7 @@ def test_small_scenarios_never_worse_and_verified(seed, strict):
     problem = PlanningProblem.from_fleet(small_fleet(seed, strict=strict))
     incumbent = TdoSolver().solve(problem, Budget.seconds(3)).plan
     result = AoSolver().solve(problem, Budget.seconds(5), incumbent)
-    assert verify(result.plan, problem.fleet, problem.world).ok
+    assert verify(result.plan, problem.model).ok
     assert result.objective_s <= incumbent.mission_time_s
 
 

@@ -55,7 +55,7 @@ def test_ride_out_routes_beat_the_hand_plan(corridor):
     ride = next(d for d in dec.uavs["uav2"].docks if d[0] == "ugv1")
     assert ride[1] <= 30.0 and ride[2] > 600.0  # hopped on at the start, rode at least 10 min
     plan = decoder.to_plan(dec)
-    report = verify(plan, problem.fleet, problem.world)
+    report = verify(plan, problem.model)
     assert report.ok, report.violations
     assert plan.mission_time_s < HAND_PLAN_S
     assert plan.mission_time_s == pytest.approx(dec.mission_s, abs=1.0)
@@ -82,7 +82,7 @@ def test_decoded_candidates_are_verified_plans(seed, strict, pick):
     if not dec.feasible or dec.uncovered:
         return
     plan = decoder.to_plan(dec)
-    report = verify(plan, problem.fleet, problem.world)
+    report = verify(plan, problem.model)
     assert report.ok, report.violations[:3]
 
 
@@ -108,7 +108,7 @@ def test_corridor_plan_beats_the_hand_plan(corridor):
         for seed in range(3)
     ]
     for result in results:
-        assert verify(result.plan, problem.fleet, problem.world).ok
+        assert verify(result.plan, problem.model).ok
         assert result.objective_s <= incumbent.mission_time_s
     best = min(r.objective_s for r in results)
     print(f"sortie on arl-corridor: {[round(r.objective_s / 60, 1) for r in results]} min")
@@ -120,7 +120,7 @@ def test_small_scenarios_verified_and_never_worse(seed, strict):
     problem = PlanningProblem.from_fleet(small_fleet(seed, strict=strict))
     incumbent = GreedySolver().solve(problem, Budget.seconds(5)).plan
     result = SortieSolver(seed=seed).solve(problem, Budget.seconds(3), incumbent)
-    report = verify(result.plan, problem.fleet, problem.world)
+    report = verify(result.plan, problem.model)
     assert report.ok, report.violations[:3]
     assert result.objective_s <= incumbent.mission_time_s + 1e-6
 
@@ -131,7 +131,7 @@ def test_shrinking_horizon_with_sortie_completes():
     result = shrinking_horizon(
         problem, make_solvers(["greedy", "sortie"]), step_s=300, budget_s=2.0
     )
-    report = verify(result.executed, problem.fleet, problem.world)
+    report = verify(result.executed, problem.model)
     assert report.ok, report.violations[:3]
     assert set(report.visit_times) >= {s.id for s in problem.sites}
 
@@ -141,4 +141,4 @@ def test_one_site_left(corridor):
     problem, _ = corridor
     last = problem.with_state(problem.start, sites=problem.sites[-1:])
     result = SortieSolver().solve(last, Budget.seconds(2))
-    assert verify(result.plan, last.fleet, last.world).ok
+    assert verify(result.plan, last.model).ok

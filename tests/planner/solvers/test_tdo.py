@@ -37,7 +37,7 @@ def test_constructive_plan_is_in_td(corridor):
 def test_corridor_plan_verifies(corridor):
     """TDO on arl-corridor returns a plan that passes the continuous-model check."""
     result = TdoSolver().solve(corridor, Budget.seconds(8))
-    report = verify(result.plan, corridor.fleet, corridor.world)
+    report = verify(result.plan, corridor.model)
     assert report.ok, report.violations
     assert set(report.visit_times) >= {s.id for s in corridor.sites}
     assert result.plan.mission_time_s <= 120 * 60  # the paper's TDO: 120 min
@@ -51,7 +51,7 @@ def test_small_scenarios_verify(seed):
     result = solve_tdo(system, time.monotonic() + 5, warm=None)
     assert transition_errors(result.trajectory) == []
     plan = TdoSolver().solve(problem, Budget.seconds(5)).plan
-    assert verify(plan, problem.fleet, problem.world).ok
+    assert verify(plan, problem.model).ok
 
 
 def test_z3_alone_finds_small_plans():
