@@ -260,9 +260,7 @@ class Decoder:
 
     # -- pads --------------------------------------------------------------------------------
 
-    def _pad_free(
-        self, occ: dict[str, list[tuple[float, float]]], host: str, t0: float, t1: float
-    ) -> bool:
+    def _pad_free(self, occ: _Occupancy, host: str, t0: float, t1: float) -> bool:
         pads = self.pads.get(host)
         if pads is None:
             return True
@@ -320,7 +318,7 @@ class Decoder:
         st: UavState,
         sites: Sequence[int],
         ugvs: dict[str, UgvTrack],
-        occ: dict[str, list[tuple[float, float]]],
+        occ: _Occupancy,
     ) -> list[Launch]:
         """Feasible ways to start a sortie."""
         spec = self._uav(uid)[0]
@@ -371,7 +369,7 @@ class Decoder:
         ground_mode: Mode,
         sites: Sequence[int],
         ugvs: dict[str, UgvTrack],
-        occ: dict[str, list[tuple[float, float]]],
+        occ: _Occupancy,
     ) -> Launch | None:
         """Board UGV g standing next to the UAV, then ride it (see `_ride`).
 
@@ -413,7 +411,7 @@ class Decoder:
         sites: Sequence[int],
         g: UgvTrack,
         ugvs: dict[str, UgvTrack],
-        occ: dict[str, list[tuple[float, float]]],
+        occ: _Occupancy,
     ) -> Launch | None:
         """Ride UGV g from st.t; take off as soon as the charge covers the sortie."""
         spec, _, epm, _ = self._uav(uid)
@@ -465,7 +463,7 @@ class Decoder:
         uid: str,
         st: UavState,
         ugvs: dict[str, UgvTrack],
-        occ: dict[str, list[tuple[float, float]]],
+        occ: _Occupancy,
         charging: bool,
     ) -> list[Haven]:
         spec, v, epm, reserve = self._uav(uid)
@@ -488,7 +486,7 @@ class Decoder:
         uid: str,
         route: Sequence[int],
         ugvs: dict[str, UgvTrack],
-        occ: dict[str, list[tuple[float, float]]],
+        occ: _Occupancy,
     ) -> UavDecoded:
         spec, v, epm, _ = self._uav(uid)
         r = self.rules
@@ -631,7 +629,7 @@ class Decoder:
             if key not in self._ugv_cache:
                 self._ugv_cache[key] = self.decode_ugv(gid, key[1])
             ugvs[gid] = self._ugv_cache[key]
-        occ: dict[str, list[tuple[float, float]]] = {}
+        occ: _Occupancy = {}
         uavs: dict[str, UavDecoded] = {}
         ugv_key = tuple(cand.routes[self.index[g]] for g in self.ugv_ids)
         for uid in self.uav_ids:
