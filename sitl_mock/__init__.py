@@ -5,13 +5,22 @@ MAVLink endpoint over loopback; `World` is the pure simulation underneath.
 """
 
 from sitl_mock.faults import BatteryDrop, FaultConfig, FaultModel
+from sitl_mock.items import LandedState
 from sitl_mock.server import MockFleet
-from sitl_mock.transport import ConnectionSpec, TransportError, parse_connection
-from sitl_mock.world import Kinematics, LandedState, World
+from sitl_mock.transport import (
+    ConnectionSpec,
+    ConnectionStringError,
+    TransportError,
+    parse_connection,
+    servable,
+    vehicle_listens,
+)
+from sitl_mock.world import Kinematics, World
 
 __all__ = [
     "BatteryDrop",
     "ConnectionSpec",
+    "ConnectionStringError",
     "FaultConfig",
     "FaultModel",
     "Kinematics",
@@ -20,4 +29,6 @@ __all__ = [
     "TransportError",
     "World",
     "parse_connection",
+    "servable",
+    "vehicle_listens",
 ]

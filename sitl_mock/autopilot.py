@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from sitl_mock.items import (
     AMSL_FRAMES,
     NAV_COMMANDS,
@@ -28,25 +30,27 @@ from vehicle_models.geo import LocalFrame
 
 __all__ = ["Autopilot", "Leg", "MissionState"]
 
-MAV_TYPE_QUADROTOR = 2
-MAV_TYPE_GROUND_ROVER = 10
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_MODE_FLAG_MANUAL_INPUT_ENABLED = 64
-MAV_MODE_FLAG_STABILIZE_ENABLED = 16
-MAV_MODE_FLAG_GUIDED_ENABLED = 8
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-FORCE_ARM_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: skip the checks
+M = mavlink
+MAV_TYPE_QUADROTOR: int = M.MAV_TYPE_QUADROTOR
+MAV_TYPE_GROUND_ROVER: int = M.MAV_TYPE_GROUND_ROVER
+MAV_MODE_FLAG_SAFETY_ARMED: int = M.MAV_MODE_FLAG_SAFETY_ARMED
+MAV_MODE_FLAG_MANUAL_INPUT_ENABLED: int = M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+MAV_MODE_FLAG_STABILIZE_ENABLED: int = M.MAV_MODE_FLAG_STABILIZE_ENABLED
+MAV_MODE_FLAG_GUIDED_ENABLED: int = M.MAV_MODE_FLAG_GUIDED_ENABLED
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: int = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+# COMPONENT_ARM_DISARM param2: skip the checks. ArduPilot's magic number, in no MAVLink XML.
+FORCE_ARM_MAGIC = 21196
 RTL_MIN_ALT_M = 15.0  # ArduCopter's RTL_ALT default
 
 
 class MissionState:
     """MISSION_CURRENT.mission_state (MISSION_STATE enum)."""
 
-    NO_MISSION = 1
-    NOT_STARTED = 2
-    ACTIVE = 3
-    PAUSED = 4
-    COMPLETE = 5
+    NO_MISSION: int = M.MISSION_STATE_NO_MISSION
+    NOT_STARTED: int = M.MISSION_STATE_NOT_STARTED
+    ACTIVE: int = M.MISSION_STATE_ACTIVE
+    PAUSED: int = M.MISSION_STATE_PAUSED
+    COMPLETE: int = M.MISSION_STATE_COMPLETE
 
 
 @dataclass(slots=True)

@@ -8,14 +8,14 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock.autopilot import Autopilot
-from sitl_mock.items import Command, MavCmd, MavResult
+from sitl_mock.items import AMSL_FRAMES, Command, MavCmd, MavResult, command_name
 from sitl_mock.telemetry import TelemetryBuilder, TelemetryScheduler
 
 __all__ = ["CommandHandler", "decode_command"]
 
 log = logging.getLogger(__name__)
 
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: int = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
 
 def decode_command(msg: mavlink.MAVLink_message) -> Command:
@@ -65,12 +65,12 @@ class CommandHandler:
     def run(self, cmd: Command) -> MavResult:
         handler = self._table.get(cmd.command)
         if handler is None:
-            log.debug("unsupported command %d", cmd.command)
+            log.debug("unsupported command %s", command_name(cmd.command))
             return MavResult.UNSUPPORTED
         try:
             return handler(cmd)
         except (ValueError, OverflowError) as exc:  # e.g. NaN parameters
-            log.warning("command %d failed: %s", cmd.command, exc)
+            log.warning("%s failed: %s", command_name(cmd.command), exc)
             return MavResult.FAILED
 
     def _arm(self, cmd: Command) -> MavResult:
@@ -94,8 +94,7 @@ class CommandHandler:
         if where is None:
             return MavResult.FAILED
         alt = cmd.param(7)
-        amsl = cmd.frame in (0, 5)
-        if amsl:
+        if cmd.frame in AMSL_FRAMES:
             alt -= self.autopilot.frame.alt0
         return self.autopilot.reposition(where[0], where[1], alt, cmd.param(1))
 

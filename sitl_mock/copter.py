@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from sitl_mock.autopilot import (
     MAV_MODE_FLAG_GUIDED_ENABLED,
     MAV_MODE_FLAG_STABILIZE_ENABLED,
@@ -18,24 +20,35 @@ from vehicle_models.geo import LocalFrame
 
 __all__ = ["CopterAutopilot"]
 
+M = mavlink
+# Copter's `Mode::Number`, as ardupilotmega.xml's COPTER_MODE names them.
+STABILIZE: int = M.COPTER_MODE_STABILIZE
+ALT_HOLD: int = M.COPTER_MODE_ALT_HOLD
+AUTO: int = M.COPTER_MODE_AUTO
+GUIDED: int = M.COPTER_MODE_GUIDED
+LOITER: int = M.COPTER_MODE_LOITER
+RTL: int = M.COPTER_MODE_RTL
+LAND: int = M.COPTER_MODE_LAND
+BRAKE: int = M.COPTER_MODE_BRAKE
+
 
 class CopterAutopilot(Autopilot):
     """ArduCopter: custom_mode numbers of Copter's `Mode::Number`."""
 
     mav_type = MAV_TYPE_QUADROTOR
     modes: ClassVar[dict[str, int]] = {
-        "STABILIZE": 0,
-        "ALT_HOLD": 2,
-        "AUTO": 3,
-        "GUIDED": 4,
-        "LOITER": 5,
-        "RTL": 6,
-        "LAND": 9,
-        "BRAKE": 17,
+        "STABILIZE": STABILIZE,
+        "ALT_HOLD": ALT_HOLD,
+        "AUTO": AUTO,
+        "GUIDED": GUIDED,
+        "LOITER": LOITER,
+        "RTL": RTL,
+        "LAND": LAND,
+        "BRAKE": BRAKE,
     }
-    armable_modes = frozenset({0, 2, 4, 5})
-    auto_mode, guided_mode, rtl_mode, hold_mode = 3, 4, 6, 5
-    land_mode = 9
+    armable_modes = frozenset({STABILIZE, ALT_HOLD, GUIDED, LOITER})
+    auto_mode, guided_mode, rtl_mode, hold_mode = AUTO, GUIDED, RTL, LOITER
+    land_mode = LAND
 
     def __init__(self, vehicle_id: str, world: World, frame: LocalFrame) -> None:
         super().__init__(vehicle_id, world, frame)
@@ -45,7 +58,7 @@ class CopterAutopilot(Autopilot):
         return self.modes["STABILIZE"]
 
     def base_mode_flags(self) -> int:
-        guided = self.custom_mode in (3, 4, 5, 6, 17)
+        guided = self.custom_mode in (AUTO, GUIDED, LOITER, RTL, BRAKE)
         return MAV_MODE_FLAG_STABILIZE_ENABLED | (MAV_MODE_FLAG_GUIDED_ENABLED if guided else 0)
 
     def can_arm(self) -> str | None:

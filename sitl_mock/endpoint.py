@@ -28,9 +28,13 @@ __all__ = ["Link", "VehicleEndpoint"]
 log = logging.getLogger(__name__)
 
 M = mavlink
-MAV_COMP_ID_AUTOPILOT1 = 1
+MAV_COMP_ID_AUTOPILOT1: int = M.MAV_COMP_ID_AUTOPILOT1
 # SET_POSITION_TARGET_GLOBAL_INT type_mask bits 0-2: ignore the position.
-POSITION_IGNORED = 0b111
+POSITION_IGNORED: int = (
+    M.POSITION_TARGET_TYPEMASK_X_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    | M.POSITION_TARGET_TYPEMASK_Z_IGNORE
+)
 
 
 class Link(Protocol):
@@ -75,7 +79,7 @@ class VehicleEndpoint:
         )
         self.link: Link | None = None
         self.t = 0.0
-        self._outbox: list[M.MAVLink_message] = []
+        self._outbox: list[mavlink.MAVLink_message] = []
         self._mission_changed_seen = -1
         self.received = 0
         self.dropped_in = 0
@@ -109,21 +113,21 @@ class VehicleEndpoint:
         else:
             self._dispatch_all(kept)
 
-    def _dispatch_all(self, msgs: list[M.MAVLink_message]) -> None:
+    def _dispatch_all(self, msgs: list[mavlink.MAVLink_message]) -> None:
         for msg in msgs:
             self.received += 1
             if self._addressed_to_me(msg):
                 self.dispatch(msg)
         self.flush()
 
-    def _addressed_to_me(self, msg: M.MAVLink_message) -> bool:
+    def _addressed_to_me(self, msg: mavlink.MAVLink_message) -> bool:
         target = getattr(msg, "target_system", 0)
         if target not in (0, self.system_id):
             return False
         component = getattr(msg, "target_component", 0)
         return component in (0, MAV_COMP_ID_AUTOPILOT1)
 
-    def dispatch(self, msg: M.MAVLink_message) -> None:
+    def dispatch(self, msg: mavlink.MAVLink_message) -> None:
         msg_id = msg.get_msgId()
         if msg_id in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT):
             cmd = decode_command(msg)
@@ -140,7 +144,7 @@ class VehicleEndpoint:
             return  # HEARTBEAT, PARAM_*, TIMESYNC...: not served by this mock
         self._requested_out()
 
-    def _ack(self, command: int, result: MavResult, msg: M.MAVLink_message) -> None:
+    def _ack(self, command: int, result: MavResult, msg: mavlink.MAVLink_message) -> None:
         self.send(
             M.MAVLink_command_ack_message(
                 command, int(result), 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
@@ -152,7 +156,7 @@ class VehicleEndpoint:
         while self._requested:
             self.send_now(self._requested.pop(0))
 
-    def _position_target(self, msg: M.MAVLink_message) -> None:
+    def _position_target(self, msg: mavlink.MAVLink_message) -> None:
         """Guided SET_POSITION_TARGET_GLOBAL_INT: a position goal in GUIDED, no ACK."""
         ap = self.autopilot
         if msg.type_mask & POSITION_IGNORED or ap.custom_mode != ap.guided_mode:
@@ -164,7 +168,7 @@ class VehicleEndpoint:
 
     # Outbound -----------------------------------------------------------------
 
-    def send(self, msg: M.MAVLink_message) -> None:
+    def send(self, msg: mavlink.MAVLink_message) -> None:
         self._outbox.append(msg)
 
     def send_now(self, msg_id: int) -> None:

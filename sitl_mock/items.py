@@ -1,4 +1,6 @@
-"""Typed values decoded at the MAVLink edge: commands, mission items, results and notices.
+"""Typed values at the MAVLink edge: commands, mission items, results, notices, landed state.
+
+Every number is pymavlink's (its generated ardupilotmega dialect), never typed in here.
 
 The endpoint turns pymavlink messages into these; the autopilots and the
 mission server never look at raw message type strings.
@@ -9,9 +11,12 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 __all__ = [
     "Command",
     "ItemReached",
+    "LandedState",
     "MavCmd",
     "MavFrame",
     "MavResult",
@@ -19,62 +24,82 @@ __all__ = [
     "Notice",
     "Severity",
     "StatusText",
+    "command_name",
 ]
+
+M = mavlink
 
 
 class MavResult(enum.IntEnum):
     """MAV_RESULT, the result field of COMMAND_ACK."""
 
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
+    ACCEPTED = M.MAV_RESULT_ACCEPTED
+    TEMPORARILY_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
+    DENIED = M.MAV_RESULT_DENIED
+    UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
+    FAILED = M.MAV_RESULT_FAILED
 
 
 class Severity(enum.IntEnum):
     """MAV_SEVERITY of STATUSTEXT."""
 
-    EMERGENCY = 0
-    ALERT = 1
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
+    EMERGENCY = M.MAV_SEVERITY_EMERGENCY
+    ALERT = M.MAV_SEVERITY_ALERT
+    CRITICAL = M.MAV_SEVERITY_CRITICAL
+    ERROR = M.MAV_SEVERITY_ERROR
+    WARNING = M.MAV_SEVERITY_WARNING
+    NOTICE = M.MAV_SEVERITY_NOTICE
+    INFO = M.MAV_SEVERITY_INFO
+
+
+class LandedState(enum.IntEnum):
+    """MAV_LANDED_STATE, as EXTENDED_SYS_STATE reports it; the world keeps one per vehicle."""
+
+    ON_GROUND = M.MAV_LANDED_STATE_ON_GROUND
+    IN_AIR = M.MAV_LANDED_STATE_IN_AIR
+    TAKEOFF = M.MAV_LANDED_STATE_TAKEOFF
+    LANDING = M.MAV_LANDED_STATE_LANDING
 
 
 class MavFrame(enum.IntEnum):
     """MAV_FRAME values the mission server accepts."""
 
-    GLOBAL = 0
-    MISSION = 2
-    GLOBAL_RELATIVE_ALT = 3
-    GLOBAL_INT = 5
-    GLOBAL_RELATIVE_ALT_INT = 6
+    GLOBAL = M.MAV_FRAME_GLOBAL
+    MISSION = M.MAV_FRAME_MISSION
+    GLOBAL_RELATIVE_ALT = M.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    GLOBAL_INT = M.MAV_FRAME_GLOBAL_INT
+    GLOBAL_RELATIVE_ALT_INT = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 
 class MavCmd(enum.IntEnum):
     """The MAV_CMD values this autopilot understands, in missions or commands."""
 
-    NAV_WAYPOINT = 16
-    NAV_LOITER_UNLIM = 17
-    NAV_LOITER_TIME = 19
-    NAV_RETURN_TO_LAUNCH = 20
-    NAV_LAND = 21
-    NAV_TAKEOFF = 22
-    NAV_DELAY = 93
-    DO_SET_MODE = 176
-    DO_CHANGE_SPEED = 178
-    DO_REPOSITION = 192
-    DO_SET_MISSION_CURRENT = 224
-    MISSION_START = 300
-    COMPONENT_ARM_DISARM = 400
-    GET_HOME_POSITION = 410
-    GET_MESSAGE_INTERVAL = 510
-    SET_MESSAGE_INTERVAL = 511
-    REQUEST_MESSAGE = 512
-    REQUEST_AUTOPILOT_CAPABILITIES = 520
+    NAV_WAYPOINT = M.MAV_CMD_NAV_WAYPOINT
+    NAV_LOITER_UNLIM = M.MAV_CMD_NAV_LOITER_UNLIM
+    NAV_LOITER_TIME = M.MAV_CMD_NAV_LOITER_TIME
+    NAV_RETURN_TO_LAUNCH = M.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    NAV_LAND = M.MAV_CMD_NAV_LAND
+    NAV_TAKEOFF = M.MAV_CMD_NAV_TAKEOFF
+    NAV_DELAY = M.MAV_CMD_NAV_DELAY
+    DO_SET_MODE = M.MAV_CMD_DO_SET_MODE
+    DO_CHANGE_SPEED = M.MAV_CMD_DO_CHANGE_SPEED
+    DO_REPOSITION = M.MAV_CMD_DO_REPOSITION
+    DO_SET_MISSION_CURRENT = M.MAV_CMD_DO_SET_MISSION_CURRENT
+    MISSION_START = M.MAV_CMD_MISSION_START
+    COMPONENT_ARM_DISARM = M.MAV_CMD_COMPONENT_ARM_DISARM
+    GET_HOME_POSITION = M.MAV_CMD_GET_HOME_POSITION
+    GET_MESSAGE_INTERVAL = M.MAV_CMD_GET_MESSAGE_INTERVAL
+    SET_MESSAGE_INTERVAL = M.MAV_CMD_SET_MESSAGE_INTERVAL
+    REQUEST_MESSAGE = M.MAV_CMD_REQUEST_MESSAGE
+    REQUEST_AUTOPILOT_CAPABILITIES = M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+
+
+def command_name(command: int) -> str:
+    """A MAV_CMD by its MAVLink name, e.g. "MAV_CMD_NAV_LAND (21)"; "MAV_CMD 31999" if unknown."""
+    entry = M.enums["MAV_CMD"].get(int(command))
+    if entry is None or entry.name.endswith("_ENUM_END"):
+        return f"MAV_CMD {int(command)}"
+    return f"{entry.name} ({int(command)})"
 
 
 MISSION_COMMANDS: frozenset[int] = frozenset(
@@ -90,7 +115,8 @@ MISSION_COMMANDS: frozenset[int] = frozenset(
     }
 )
 
-NAV_COMMANDS: frozenset[int] = frozenset(c for c in MISSION_COMMANDS if c < 100)
+# NAV commands move the vehicle; MAVLink numbers them up to MAV_CMD_NAV_LAST (95).
+NAV_COMMANDS: frozenset[int] = frozenset(c for c in MISSION_COMMANDS if c <= M.MAV_CMD_NAV_LAST)
 
 RELATIVE_FRAMES: frozenset[int] = frozenset(
     {MavFrame.GLOBAL_RELATIVE_ALT, MavFrame.GLOBAL_RELATIVE_ALT_INT}

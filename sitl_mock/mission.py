@@ -27,9 +27,10 @@ __all__ = ["MissionAck", "MissionServer"]
 
 log = logging.getLogger(__name__)
 
-MISSION_TYPE_MISSION = 0
-MISSION_TYPE_FENCE = 1
-MISSION_TYPE_RALLY = 2
+M = mavlink
+MISSION_TYPE_MISSION: int = M.MAV_MISSION_TYPE_MISSION
+MISSION_TYPE_FENCE: int = M.MAV_MISSION_TYPE_FENCE
+MISSION_TYPE_RALLY: int = M.MAV_MISSION_TYPE_RALLY
 POSITION_FRAMES = frozenset(
     {
         MavFrame.GLOBAL,
@@ -51,19 +52,20 @@ INT_FRAME = {
     MavFrame.GLOBAL: MavFrame.GLOBAL_INT,
     MavFrame.GLOBAL_RELATIVE_ALT: MavFrame.GLOBAL_RELATIVE_ALT_INT,
 }
+FLOAT_FRAME = {v: k for k, v in INT_FRAME.items()}  # legacy MISSION_ITEM spells them so
 
 
 class MissionAck:
     """MAV_MISSION_RESULT values sent in MISSION_ACK."""
 
-    ACCEPTED = 0
-    ERROR = 1
-    UNSUPPORTED_FRAME = 2
-    UNSUPPORTED = 3
-    NO_SPACE = 4
-    INVALID_SEQUENCE = 13
-    DENIED = 14
-    OPERATION_CANCELLED = 15
+    ACCEPTED: int = M.MAV_MISSION_ACCEPTED
+    ERROR: int = M.MAV_MISSION_ERROR
+    UNSUPPORTED_FRAME: int = M.MAV_MISSION_UNSUPPORTED_FRAME
+    UNSUPPORTED: int = M.MAV_MISSION_UNSUPPORTED
+    NO_SPACE: int = M.MAV_MISSION_NO_SPACE
+    INVALID_SEQUENCE: int = M.MAV_MISSION_INVALID_SEQUENCE
+    DENIED: int = M.MAV_MISSION_DENIED
+    OPERATION_CANCELLED: int = M.MAV_MISSION_OPERATION_CANCELLED
 
 
 Send = Callable[[mavlink.MAVLink_message], None]
@@ -113,13 +115,17 @@ class MissionServer:
 
     # Replies ----------------------------------------------------------------
 
-    def _ack(self, peer: tuple[int, int], result: int, mission_type: int = 0) -> None:
+    def _ack(
+        self, peer: tuple[int, int], result: int, mission_type: int = MISSION_TYPE_MISSION
+    ) -> None:
         self._send(mavlink.MAVLink_mission_ack_message(peer[0], peer[1], result, mission_type))
 
     def _request(self, up: _Upload) -> None:
         up.last_io = self._clock()
         self._send(
-            mavlink.MAVLink_mission_request_int_message(up.peer[0], up.peer[1], up.expected, 0)
+            mavlink.MAVLink_mission_request_int_message(
+                up.peer[0], up.peer[1], up.expected, MISSION_TYPE_MISSION
+            )
         )
 
     # Dispatch ---------------------------------------------------------------
@@ -149,7 +155,7 @@ class MissionServer:
     # Upload -------------------------------------------------------------------
 
     def _on_count(self, msg: mavlink.MAVLink_message, peer: tuple[int, int]) -> None:
-        mission_type = getattr(msg, "mission_type", 0)
+        mission_type = getattr(msg, "mission_type", MISSION_TYPE_MISSION)
         if mission_type != MISSION_TYPE_MISSION:
             self._ack(peer, MissionAck.UNSUPPORTED, mission_type)
             return
@@ -170,7 +176,7 @@ class MissionServer:
         self._request(self._upload)
 
     def _on_item(self, msg: mavlink.MAVLink_message, peer: tuple[int, int]) -> None:
-        mission_type = getattr(msg, "mission_type", 0)
+        mission_type = getattr(msg, "mission_type", MISSION_TYPE_MISSION)
         up = self._upload
         if up is None:
             if self._last_upload == (peer, msg.seq + 1):
@@ -211,17 +217,19 @@ class MissionServer:
     # Download, clear, set current -------------------------------------------------
 
     def _on_request_list(self, msg: mavlink.MAVLink_message, peer: tuple[int, int]) -> None:
-        mission_type = getattr(msg, "mission_type", 0)
+        mission_type = getattr(msg, "mission_type", MISSION_TYPE_MISSION)
         if mission_type in (MISSION_TYPE_FENCE, MISSION_TYPE_RALLY):
             self._send(mavlink.MAVLink_mission_count_message(peer[0], peer[1], 0, mission_type))
         elif mission_type != MISSION_TYPE_MISSION:
             self._ack(peer, MissionAck.UNSUPPORTED, mission_type)
         else:
             count = max(1, len(self.autopilot.mission))
-            self._send(mavlink.MAVLink_mission_count_message(peer[0], peer[1], count, 0))
+            self._send(
+                mavlink.MAVLink_mission_count_message(peer[0], peer[1], count, MISSION_TYPE_MISSION)
+            )
 
     def _on_request(self, msg: mavlink.MAVLink_message, peer: tuple[int, int]) -> None:
-        mission_type = getattr(msg, "mission_type", 0)
+        mission_type = getattr(msg, "mission_type", MISSION_TYPE_MISSION)
         if mission_type != MISSION_TYPE_MISSION:
             self._ack(peer, MissionAck.UNSUPPORTED, mission_type)
             return
@@ -232,15 +240,17 @@ class MissionServer:
         it = items[msg.seq]
         current = int(it.seq == self.autopilot.current_seq)
         if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST:
-            legacy_frame = {5: 0, 6: 3}.get(it.frame, it.frame)
+            legacy_frame = FLOAT_FRAME.get(it.frame, it.frame)
             reply: mavlink.MAVLink_message = mavlink.MAVLink_mission_item_message(
                 peer[0], peer[1], it.seq, legacy_frame, it.command, current, it.autocontinue,
-                it.param1, it.param2, it.param3, it.param4, it.x / 1e7, it.y / 1e7, it.z, 0,
+                it.param1, it.param2, it.param3, it.param4, it.x / 1e7, it.y / 1e7, it.z,
+                MISSION_TYPE_MISSION,
             )  # fmt: skip
         else:
             reply = mavlink.MAVLink_mission_item_int_message(
                 peer[0], peer[1], it.seq, it.frame, it.command, current, it.autocontinue,
-                it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, 0,
+                it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z,
+                MISSION_TYPE_MISSION,
             )  # fmt: skip
         self._send(reply)
 
@@ -254,7 +264,7 @@ class MissionServer:
         return [home, *self.autopilot.mission[1:]]
 
     def _on_clear(self, msg: mavlink.MAVLink_message, peer: tuple[int, int]) -> None:
-        mission_type = getattr(msg, "mission_type", 0)
+        mission_type = getattr(msg, "mission_type", MISSION_TYPE_MISSION)
         if mission_type == MISSION_TYPE_MISSION:
             self._upload = None
             self.autopilot.replace_mission([])

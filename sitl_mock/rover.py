@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
 from sitl_mock.autopilot import (
     MAV_MODE_FLAG_GUIDED_ENABLED,
     MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
@@ -19,27 +21,36 @@ from vehicle_models.geo import LocalFrame
 
 __all__ = ["RoverAutopilot", "make_autopilot"]
 
+M = mavlink
+# Rover's `Mode::Number`, as ardupilotmega.xml's ROVER_MODE names them.
+MANUAL: int = M.ROVER_MODE_MANUAL
+HOLD: int = M.ROVER_MODE_HOLD
+LOITER: int = M.ROVER_MODE_LOITER
+AUTO: int = M.ROVER_MODE_AUTO
+RTL: int = M.ROVER_MODE_RTL
+GUIDED: int = M.ROVER_MODE_GUIDED
+
 
 class RoverAutopilot(Autopilot):
     """ArduRover: custom_mode numbers of Rover's `Mode::Number`."""
 
     mav_type = MAV_TYPE_GROUND_ROVER
     modes: ClassVar[dict[str, int]] = {
-        "MANUAL": 0,
-        "HOLD": 4,
-        "LOITER": 5,
-        "AUTO": 10,
-        "RTL": 11,
-        "GUIDED": 15,
+        "MANUAL": MANUAL,
+        "HOLD": HOLD,
+        "LOITER": LOITER,
+        "AUTO": AUTO,
+        "RTL": RTL,
+        "GUIDED": GUIDED,
     }
-    armable_modes = frozenset({0, 4, 5, 10, 11, 15})
-    auto_mode, guided_mode, rtl_mode, hold_mode = 10, 15, 11, 4
+    armable_modes = frozenset({MANUAL, HOLD, LOITER, AUTO, RTL, GUIDED})
+    auto_mode, guided_mode, rtl_mode, hold_mode = AUTO, GUIDED, RTL, HOLD
 
     def initial_mode(self) -> int:
         return self.modes["HOLD"]
 
     def base_mode_flags(self) -> int:
-        if self.custom_mode == 0:
+        if self.custom_mode == MANUAL:
             return MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
         return MAV_MODE_FLAG_STABILIZE_ENABLED | MAV_MODE_FLAG_GUIDED_ENABLED
 

@@ -24,13 +24,7 @@ from sitl_mock.autopilot import Autopilot
 from sitl_mock.endpoint import VehicleEndpoint
 from sitl_mock.faults import FaultConfig, FaultModel
 from sitl_mock.rover import make_autopilot
-from sitl_mock.transport import (
-    ConnectionSpec,
-    TcpServerLink,
-    UdpLink,
-    open_link,
-    parse_connection,
-)
+from sitl_mock.transport import ConnectionSpec, TcpServerLink, UdpLink, open_link, servable
 from sitl_mock.world import Kinematics, World
 from vehicle_models.fleet import PORT_STRIDE, FleetConfig, Vehicle
 from vehicle_models.geo import LocalFrame
@@ -106,11 +100,11 @@ class MockFleet:
         self, v: Vehicle, base_port: int | None, overrides: Mapping[str, str]
     ) -> ConnectionSpec:
         if v.id in overrides:
-            return parse_connection(overrides[v.id])
+            return servable(overrides[v.id])
         if v.connection is None and base_port is not None:
             port = 0 if base_port == 0 else base_port + PORT_STRIDE * self.config.vehicles.index(v)
             return ConnectionSpec("tcp", "127.0.0.1", port)
-        return parse_connection(self.config.connection(v))
+        return servable(self.config.connection(v))
 
     @staticmethod
     def _faults_for(

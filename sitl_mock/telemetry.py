@@ -61,7 +61,7 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
-FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255  # 4.5.0 official
+FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL  # 4.5.0
 UINT16_MAX = 65535
 
 
@@ -160,14 +160,14 @@ class TelemetryBuilder:
     def _system_status(self) -> int:
         v = self.v
         if v.empty or v.stranded:
-            return M.MAV_STATE_CRITICAL
-        return M.MAV_STATE_ACTIVE if self.autopilot.armed else M.MAV_STATE_STANDBY
+            return int(M.MAV_STATE_CRITICAL)
+        return int(M.MAV_STATE_ACTIVE if self.autopilot.armed else M.MAV_STATE_STANDBY)
 
     def heartbeat(self, t: float) -> mavlink.MAVLink_message:
         ap = self.autopilot
         return M.MAVLink_heartbeat_message(
             ap.mav_type, M.MAV_AUTOPILOT_ARDUPILOTMEGA, ap.base_mode, ap.custom_mode,
-            self._system_status(), 3,
+            self._system_status(), 3,  # mavlink_version: always 3
         )  # fmt: skip
 
     def _battery_numbers(self) -> tuple[int, int, int]:
@@ -199,16 +199,18 @@ class TelemetryBuilder:
 
     def _charge_state(self) -> int:
         v = self.v
-        if v.charging:
-            return M.MAV_BATTERY_CHARGE_STATE_CHARGING
         soc = v.soc
-        if soc <= 0.05:
-            return M.MAV_BATTERY_CHARGE_STATE_EMERGENCY
-        if soc <= 0.10:
-            return M.MAV_BATTERY_CHARGE_STATE_CRITICAL
-        if soc <= 0.20:
-            return M.MAV_BATTERY_CHARGE_STATE_LOW
-        return M.MAV_BATTERY_CHARGE_STATE_OK
+        if v.charging:
+            state = M.MAV_BATTERY_CHARGE_STATE_CHARGING
+        elif soc <= 0.05:
+            state = M.MAV_BATTERY_CHARGE_STATE_EMERGENCY
+        elif soc <= 0.10:
+            state = M.MAV_BATTERY_CHARGE_STATE_CRITICAL
+        elif soc <= 0.20:
+            state = M.MAV_BATTERY_CHARGE_STATE_LOW
+        else:
+            state = M.MAV_BATTERY_CHARGE_STATE_OK
+        return int(state)
 
     def global_position_int(self, t: float) -> mavlink.MAVLink_message:
         v = self.v
@@ -260,7 +262,7 @@ class TelemetryBuilder:
     def mission_current(self, t: float) -> mavlink.MAVLink_message:
         ap = self.autopilot
         total = len(ap.mission)
-        in_auto = 1 if ap.custom_mode == ap.auto_mode else 2
+        in_auto = 1 if ap.custom_mode == ap.auto_mode else 2  # mission_mode: 2 is suspended
         return M.MAVLink_mission_current_message(ap.current_seq, total, ap.mission_state, in_auto)
 
     def autopilot_version(self, t: float) -> mavlink.MAVLink_message:

@@ -1,8 +1,9 @@
 """Loopback transports: a TCP server (like SITL's SERIAL0), a UDP listener, a UDP sender.
 
 A fleet file's `connection` is written from the ground station's side, with
-MAVProxy/mavutil-like prefixes, and gcs-bridge reads it that way. The mock
-takes the other end of the same string, so one fleet file works for both:
+MAVProxy's prefixes (`vehicle_models.connection` is the grammar), and gcs-bridge
+reads it that way. The mock takes the other end of the same string, so one
+fleet file works for both:
 
     connection        the GCS                 the mock vehicle
     tcp:HOST:PORT     connects to HOST:PORT   serves TCP there; every client gets every packet
@@ -13,82 +14,62 @@ takes the other end of the same string, so one fleet file works for both:
 
 `udp:` follows gcs-bridge, where it means udpout (mavutil's own `udp:` listens).
 Port 0 asks for a free port wherever the vehicle listens (`tcp:`, `udpout:`);
-`udpin:` needs the GCS's real port. Only loopback hosts are accepted: the mock
-never listens on or sends to another network. `tcpin:` (the GCS listens for a
-TCP connection) is refused: the mock does not dial out over TCP.
+`udpin:` needs the GCS's real port. Only loopback hosts (127.0.0.0/8, `localhost`,
+`[::1]`) are served: the mock never listens on or sends to another network, and it
+has no serial ports. `servable` applies these rules to a parsed spec.
 """
 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import ipaddress
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Literal
+
+from vehicle_models.connection import ConnectionSpec, ConnectionStringError, parse_connection
 
 __all__ = [
     "ConnectionSpec",
+    "ConnectionStringError",
     "TcpServerLink",
     "TransportError",
     "UdpLink",
     "open_link",
     "parse_connection",
+    "servable",
+    "vehicle_listens",
 ]
 
 log = logging.getLogger(__name__)
 
 Receiver = Callable[[bytes], None]
-Kind = Literal["tcp", "udpin", "udpout"]
-# Prefixes as the GCS reads them (gcs_bridge.mavlink.transport): `udp:` is `udpout:`.
-_KINDS: dict[str, Kind] = {"tcp": "tcp", "udpin": "udpin", "udpout": "udpout", "udp": "udpout"}
-_EXPECTED = "expected tcp:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT or udp:HOST:PORT"
 
 
-class TransportError(ValueError):
-    """A connection string the mock cannot serve (bad syntax or a non-loopback host)."""
+class TransportError(ConnectionStringError):
+    """A connection the mock cannot serve: not loopback, not UDP/TCP, or its port is taken."""
 
 
-@dataclass(frozen=True, slots=True)
-class ConnectionSpec:
-    """A connection as the GCS names it; `str()` is the string a GCS connects with."""
-
-    kind: Kind
-    host: str
-    port: int
-
-    def __str__(self) -> str:
-        return f"{self.kind}:{self.host}:{self.port}"
-
-    @property
-    def vehicle_listens(self) -> bool:
-        """The vehicle binds HOST:PORT (tcp, udpout); for udpin it sends to HOST:PORT."""
-        return self.kind != "udpin"
+def vehicle_listens(spec: ConnectionSpec) -> bool:
+    """The vehicle binds HOST:PORT (tcp, udpout); for udpin it sends to HOST:PORT."""
+    return spec.kind != "udpin"
 
 
-def parse_connection(text: str) -> ConnectionSpec:
-    """Parse a fleet file's connection string (the GCS's view; loopback hosts only)."""
-    parts = text.strip().replace("://", ":").split(":")
-    prefix = parts[0].lower()
-    if prefix == "tcpin":
-        raise TransportError(
-            f"connection {text!r}: tcpin (the GCS listens) is not served; "
-            "sitl-mock serves TCP, so give the GCS tcp:HOST:PORT"
-        )
-    if len(parts) != 3 or prefix not in _KINDS:
-        raise TransportError(f"connection {text!r}: {_EXPECTED}")
-    kind, host, port_text = _KINDS[prefix], parts[1], parts[2]
-    try:
-        port = int(port_text)
-    except ValueError as exc:
-        raise TransportError(f"connection {text!r}: port {port_text!r} is not a number") from exc
-    if not 0 <= port <= 65535:
-        raise TransportError(f"connection {text!r}: port {port} is out of range")
-    if kind == "udpin" and port == 0:
+def servable(connection: str | ConnectionSpec) -> ConnectionSpec:
+    """The spec as the mock serves it, its host a loopback IP (`localhost` is 127.0.0.1).
+
+    A string outside the grammar raises `ConnectionStringError`; one the mock cannot
+    serve, its subclass `TransportError`.
+    """
+    spec = connection if isinstance(connection, ConnectionSpec) else parse_connection(connection)
+    text = str(connection)
+    if not spec.is_network:
+        raise TransportError(f"connection {text!r}: sitl-mock serves TCP and UDP, not serial")
+    if not vehicle_listens(spec) and spec.port == 0:
         raise TransportError(
             f"connection {text!r}: the vehicle sends to the GCS's udpin port; it cannot be 0"
         )
-    return ConnectionSpec(kind, _loopback(host, text), port)
+    return dataclasses.replace(spec, host=_loopback(spec.host, text))
 
 
 def _loopback(host: str, text: str) -> str:
@@ -101,7 +82,7 @@ def _loopback(host: str, text: str) -> str:
     if not addr.is_loopback:
         raise TransportError(
             f"connection {text!r}: host {host} is not a loopback address; "
-            "sitl-mock serves 127.0.0.1 only"
+            "sitl-mock serves loopback only"
         )
     return str(addr)
 
@@ -143,7 +124,7 @@ class TcpServerLink:
         except OSError as exc:
             raise TransportError(f"{self.spec}: cannot listen: {exc.strerror or exc}") from exc
         port = self._server.sockets[0].getsockname()[1]
-        self.bound = ConnectionSpec("tcp", self.spec.host, port)
+        self.bound = dataclasses.replace(self.spec, port=port)
 
     def send(self, packets: list[bytes]) -> None:
         data = b"".join(packets)
@@ -167,7 +148,7 @@ class _Datagram(asyncio.DatagramProtocol):
         self.link = link
 
     def datagram_received(self, data: bytes, addr: tuple[str | object, int]) -> None:
-        if self.link.spec.vehicle_listens:  # udpout: answer whoever spoke last
+        if vehicle_listens(self.link.spec):  # udpout: answer whoever spoke last
             self.link.peer = (str(addr[0]), int(addr[1]))
         self.link.receiver(data)
 
@@ -194,7 +175,8 @@ class UdpLink:
 
     async def start(self) -> None:
         loop = asyncio.get_running_loop()
-        local = (self.spec.host, self.spec.port if self.spec.vehicle_listens else 0)
+        listens = vehicle_listens(self.spec)
+        local = (self.spec.host, self.spec.port if listens else 0)
         try:
             transport, _ = await loop.create_datagram_endpoint(
                 lambda: _Datagram(self), local_addr=local
@@ -204,8 +186,8 @@ class UdpLink:
         self._transport = transport
         host, port = transport.get_extra_info("sockname")[:2]
         self.local_address = (str(host), int(port))
-        if self.spec.vehicle_listens:
-            self.bound = ConnectionSpec(self.spec.kind, self.spec.host, int(port))
+        if listens:
+            self.bound = dataclasses.replace(self.spec, port=int(port))
         else:
             self.peer = (self.spec.host, self.spec.port)
 

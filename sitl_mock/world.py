@@ -16,6 +16,9 @@ import enum
 import math
 from dataclasses import dataclass, field
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl_mock.items import LandedState
 from vehicle_models.fleet import FleetConfig, Vehicle
 from vehicle_models.power import ChargeCurve, UavPowerCurve, UgvPowerCurve
 
@@ -29,15 +32,6 @@ __all__ = [
     "World",
     "WorldEvent",
 ]
-
-
-class LandedState(enum.IntEnum):
-    """Values of MAV_LANDED_STATE, as reported in EXTENDED_SYS_STATE."""
-
-    ON_GROUND = 1
-    IN_AIR = 2
-    TAKEOFF = 3
-    LANDING = 4
 
 
 class EventKind(enum.Enum):
@@ -78,8 +72,9 @@ class BatteryModel:
         return self.v_empty + (self.v_full - self.v_empty) * min(1.0, max(0.0, soc))
 
 
-UAV_BATTERY = BatteryModel(v_empty=19.8, v_full=25.2, chemistry=1)  # 6S LiPo
-UGV_BATTERY = BatteryModel(v_empty=39.0, v_full=54.6, chemistry=2)  # 13S Li-ion, 48 V class
+UAV_BATTERY = BatteryModel(v_empty=19.8, v_full=25.2, chemistry=mavlink.MAV_BATTERY_TYPE_LIPO)
+# 13S Li-ion (3.0-4.2 V a cell), 48 V class; reported as LIFE (LiFePO4), as it always was.
+UGV_BATTERY = BatteryModel(v_empty=39.0, v_full=54.6, chemistry=mavlink.MAV_BATTERY_TYPE_LIFE)
 
 
 @dataclass(slots=True)

@@ -16,6 +16,7 @@ from typing import Annotated, Literal
 
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -24,6 +25,7 @@ from pydantic import (
     model_validator,
 )
 
+from vehicle_models.connection import parse_connection
 from vehicle_models.power import ChargeCurve
 from vehicle_models.specs import GroundRules, UavSpec, UgvSpec
 
@@ -45,6 +47,15 @@ PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Coordinate = Annotated[float, Field(allow_inf_nan=False)]
 Ident = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_.-]+$")]
+
+
+def _connection_string(text: str) -> str:
+    parse_connection(text)  # a ValueError naming the problem; the string is kept as written
+    return text
+
+
+# A MAVLink connection string (vehicle_models.connection), checked at load.
+ConnectionString = Annotated[str, AfterValidator(_connection_string)]
 
 BASE_TCP_PORT = 5760
 PORT_STRIDE = 10
@@ -116,7 +127,7 @@ class Vehicle(_Model):
     initial_energy_j: NonNegFloat | None = None
     max_speed_mps: PositiveFloat
     pads: Annotated[int, Field(ge=0, le=16)] = 0
-    connection: str | None = None
+    connection: ConnectionString | None = None
     system_id: Annotated[int, Field(ge=1, le=254)] | None = None
     cruise_alt_m: PositiveFloat = 30.0
 

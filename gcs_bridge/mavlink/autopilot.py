@@ -10,10 +10,12 @@ the flavour instead of testing for a vendor.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TypeVar
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 __all__ = [
     "ARDUCOPTER",
@@ -26,21 +28,55 @@ __all__ = [
     "autopilot_for",
 ]
 
-# MAV_AUTOPILOT
-MAV_AUTOPILOT_GENERIC = 0
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_INVALID = 8
-MAV_AUTOPILOT_PX4 = 12
-# MAV_TYPE groups
-COPTER_TYPES = frozenset({2, 3, 4, 13, 14, 15, 29, 35, 43})  # quad, coax, heli, hexa, ...
-ROVER_TYPES = frozenset({10, 11})  # ground rover, surface boat
-PLANE_TYPES = frozenset({1, 16, 19, 20, 21, 22, 23, 24, 25})  # fixed wing and VTOLs
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+M = mavlink
+MAV_AUTOPILOT_GENERIC: int = M.MAV_AUTOPILOT_GENERIC
+MAV_AUTOPILOT_ARDUPILOTMEGA: int = M.MAV_AUTOPILOT_ARDUPILOTMEGA
+MAV_AUTOPILOT_INVALID: int = M.MAV_AUTOPILOT_INVALID
+MAV_AUTOPILOT_PX4: int = M.MAV_AUTOPILOT_PX4
+# MAV_TYPE groups: which ArduPilot firmware a HEARTBEAT.type stands for.
+COPTER_TYPES: frozenset[int] = frozenset(
+    {
+        M.MAV_TYPE_QUADROTOR,
+        M.MAV_TYPE_COAXIAL,
+        M.MAV_TYPE_HELICOPTER,
+        M.MAV_TYPE_HEXAROTOR,
+        M.MAV_TYPE_OCTOROTOR,
+        M.MAV_TYPE_TRICOPTER,
+        M.MAV_TYPE_DODECAROTOR,
+        M.MAV_TYPE_DECAROTOR,
+        M.MAV_TYPE_GENERIC_MULTIROTOR,
+    }
+)
+ROVER_TYPES: frozenset[int] = frozenset({M.MAV_TYPE_GROUND_ROVER, M.MAV_TYPE_SURFACE_BOAT})
+PLANE_TYPES: frozenset[int] = frozenset(  # fixed wing and VTOLs
+    {
+        M.MAV_TYPE_FIXED_WING,
+        M.MAV_TYPE_FLAPPING_WING,
+        M.MAV_TYPE_VTOL_DUOROTOR,
+        M.MAV_TYPE_VTOL_QUADROTOR,
+        M.MAV_TYPE_VTOL_TILTROTOR,
+        M.MAV_TYPE_VTOL_RESERVED2,
+        M.MAV_TYPE_VTOL_RESERVED3,
+        M.MAV_TYPE_VTOL_RESERVED4,
+        M.MAV_TYPE_VTOL_RESERVED5,
+    }
+)
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: int = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 T = TypeVar("T")
 
 
 def _frozen(mapping: dict[str, T]) -> Mapping[str, T]:
     return MappingProxyType(mapping)
+
+
+def _ardupilot_modes(enum: str, names: Iterable[str], spelt: Mapping[str, str]) -> dict[str, int]:
+    """Mode name -> custom_mode from ardupilotmega.xml's COPTER_MODE / ROVER_MODE / PLANE_MODE.
+
+    `spelt` maps our (MAVProxy's) name to the dialect's where they differ. The dialect's
+    enums, not mavutil's mode_mapping_* tables: importing mavutil rewrites os.environ and
+    sets a process-wide dialect.
+    """
+    return {name: int(getattr(M, f"{enum}_{spelt.get(name, name)}")) for name in names}
 
 
 @dataclass(frozen=True)
@@ -102,13 +138,12 @@ def _px4(main: int, sub: int = 0) -> int:
 _PX4_AUTO = 4
 
 # Mode::Number of ArduCopter (ArduCopter/mode.h).
-_COPTER_MODES = {
-    "STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5,
-    "RTL": 6, "CIRCLE": 7, "LAND": 9, "DRIFT": 11, "SPORT": 13, "FLIP": 14,
-    "AUTOTUNE": 15, "POSHOLD": 16, "BRAKE": 17, "THROW": 18, "AVOID_ADSB": 19,
-    "GUIDED_NOGPS": 20, "SMART_RTL": 21, "FLOWHOLD": 22, "FOLLOW": 23, "ZIGZAG": 24,
-    "SYSTEMID": 25, "AUTOROTATE": 26, "AUTO_RTL": 27,
-}  # fmt: skip
+_COPTER_MODES = _ardupilot_modes("COPTER_MODE", (
+    "STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "LAND",
+    "DRIFT", "SPORT", "FLIP", "AUTOTUNE", "POSHOLD", "BRAKE", "THROW", "AVOID_ADSB",
+    "GUIDED_NOGPS", "SMART_RTL", "FLOWHOLD", "FOLLOW", "ZIGZAG", "SYSTEMID", "AUTOROTATE",
+    "AUTO_RTL",
+), {})  # fmt: skip
 ARDUCOPTER = Autopilot(
     "ArduCopter",
     _frozen(_COPTER_MODES),
@@ -118,11 +153,10 @@ ARDUCOPTER = Autopilot(
     data_streams=True,
 )
 # Mode::Number of ArduRover (Rover/mode.h).
-_ROVER_MODES = {
-    "MANUAL": 0, "ACRO": 1, "STEERING": 3, "HOLD": 4, "LOITER": 5, "FOLLOW": 6,
-    "SIMPLE": 7, "DOCK": 8, "CIRCLE": 9, "AUTO": 10, "RTL": 11, "SMART_RTL": 12,
-    "GUIDED": 15, "INITIALISING": 16,
-}  # fmt: skip
+_ROVER_MODES = _ardupilot_modes("ROVER_MODE", (
+    "MANUAL", "ACRO", "STEERING", "HOLD", "LOITER", "FOLLOW", "SIMPLE", "DOCK", "CIRCLE",
+    "AUTO", "RTL", "SMART_RTL", "GUIDED", "INITIALISING",
+), {"INITIALISING": "INITIALIZING"})  # fmt: skip
 ARDUROVER = Autopilot(
     "ArduRover",
     _frozen(_ROVER_MODES),
@@ -131,13 +165,11 @@ ARDUROVER = Autopilot(
     data_streams=True,
 )
 # Mode::Number of ArduPlane (ArduPlane/mode.h).
-_PLANE_MODES = {
-    "MANUAL": 0, "CIRCLE": 1, "STABILIZE": 2, "TRAINING": 3, "ACRO": 4, "FBWA": 5,
-    "FBWB": 6, "CRUISE": 7, "AUTOTUNE": 8, "AUTO": 10, "RTL": 11, "LOITER": 12,
-    "TAKEOFF": 13, "AVOID_ADSB": 14, "GUIDED": 15, "QSTABILIZE": 17, "QHOVER": 18,
-    "QLOITER": 19, "QLAND": 20, "QRTL": 21, "QAUTOTUNE": 22, "QACRO": 23,
-    "THERMAL": 24,
-}  # fmt: skip
+_PLANE_MODES = _ardupilot_modes("PLANE_MODE", (
+    "MANUAL", "CIRCLE", "STABILIZE", "TRAINING", "ACRO", "FBWA", "FBWB", "CRUISE",
+    "AUTOTUNE", "AUTO", "RTL", "LOITER", "TAKEOFF", "AVOID_ADSB", "GUIDED", "QSTABILIZE",
+    "QHOVER", "QLOITER", "QLAND", "QRTL", "QAUTOTUNE", "QACRO", "THERMAL",
+), {"FBWA": "FLY_BY_WIRE_A", "FBWB": "FLY_BY_WIRE_B"})  # fmt: skip
 ARDUPLANE = Autopilot(
     "ArduPlane",
     _frozen(_PLANE_MODES),
@@ -154,6 +186,7 @@ _PX4_ALIASES = {
     "LAND": "AUTO.LAND", "TAKEOFF": "AUTO.TAKEOFF",
 }  # fmt: skip
 # PX4_CUSTOM_MAIN_MODE_* and PX4_CUSTOM_SUB_MODE_AUTO_* (src/modules/commander/px4_custom_mode.h).
+# No MAVLink XML defines them (pymavlink's mavutil types them in too), so they are typed here.
 _PX4_MODES = {
     "MANUAL": _px4(1), "ALTCTL": _px4(2), "POSCTL": _px4(3),
     "AUTO.READY": _px4(4, 1), "AUTO.TAKEOFF": _px4(4, 2), "AUTO.LOITER": _px4(4, 3),

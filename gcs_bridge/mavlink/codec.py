@@ -22,16 +22,22 @@ __all__ = ["MavlinkCodec"]
 
 log = logging.getLogger(__name__)
 
-_MARKER = re.compile(rb"[\xfd\xfe]")
-_V1, _V2 = 0xFE, 0xFD
-_V1_HEADER, _V2_HEADER, _CRC, _SIGNATURE = 6, 10, 2, 13
-_IFLAG_SIGNED = 0x01
+_V1: int = mavlink.PROTOCOL_MARKER_V1
+_V2: int = mavlink.PROTOCOL_MARKER_V2
+_MARKER = re.compile(b"[" + bytes((_V2, _V1)) + b"]")
+_V1_HEADER: int = mavlink.HEADER_LEN_V1
+_V2_HEADER: int = mavlink.HEADER_LEN_V2
+_CRC = 2
+_SIGNATURE: int = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+_IFLAG_SIGNED: int = mavlink.MAVLINK_IFLAG_SIGNED
 
 
 class MavlinkCodec:
     """Bytes in, decoded messages out (and messages in, packets out) for one link."""
 
-    def __init__(self, src_system: int = 255, src_component: int = 190) -> None:
+    def __init__(
+        self, src_system: int = 255, src_component: int = mavlink.MAV_COMP_ID_MISSIONPLANNER
+    ) -> None:
         self.mav = mavlink.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
         self.mav.robust_parsing = True
         self._buf = bytearray()

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_bridge.mavlink.errors import CommandRejected, CommandTimeout, LinkLost
+from gcs_bridge.mavlink.errors import CommandRejected, CommandTimeout, LinkLost, mavlink_name
 from gcs_bridge.mavlink.link import LinkState, MavlinkLink
 from gcs_bridge.mavlink.streams import Message, Replies
 
@@ -32,28 +32,29 @@ M = mavlink
 class MavResult(enum.IntEnum):
     """MAV_RESULT of COMMAND_ACK."""
 
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5
-    CANCELLED = 6
-    COMMAND_LONG_ONLY = 7
-    COMMAND_INT_ONLY = 8
-    COMMAND_UNSUPPORTED_MAV_FRAME = 9
+    ACCEPTED = M.MAV_RESULT_ACCEPTED
+    TEMPORARILY_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
+    DENIED = M.MAV_RESULT_DENIED
+    UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
+    FAILED = M.MAV_RESULT_FAILED
+    IN_PROGRESS = M.MAV_RESULT_IN_PROGRESS
+    # common.xml has these two; the dialect of pymavlink 2.4.50 predates them.
+    CANCELLED = getattr(M, "MAV_RESULT_CANCELLED", 6)
+    COMMAND_LONG_ONLY = M.MAV_RESULT_COMMAND_LONG_ONLY
+    COMMAND_INT_ONLY = M.MAV_RESULT_COMMAND_INT_ONLY
+    COMMAND_UNSUPPORTED_MAV_FRAME = getattr(M, "MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME", 9)
 
 
 class MavFrame(enum.IntEnum):
     """The MAV_FRAME values the bridge uses."""
 
-    GLOBAL = 0
-    MISSION = 2
-    GLOBAL_RELATIVE_ALT = 3
-    GLOBAL_INT = 5
-    GLOBAL_RELATIVE_ALT_INT = 6
-    GLOBAL_TERRAIN_ALT = 10
-    GLOBAL_TERRAIN_ALT_INT = 11
+    GLOBAL = M.MAV_FRAME_GLOBAL
+    MISSION = M.MAV_FRAME_MISSION
+    GLOBAL_RELATIVE_ALT = M.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    GLOBAL_INT = M.MAV_FRAME_GLOBAL_INT
+    GLOBAL_RELATIVE_ALT_INT = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    GLOBAL_TERRAIN_ALT = M.MAV_FRAME_GLOBAL_TERRAIN_ALT
+    GLOBAL_TERRAIN_ALT_INT = M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,7 +146,9 @@ class CommandClient:
         lock = self._locks.setdefault(command, asyncio.Lock())
         async with lock:
             if self.link.state is LinkState.LOST:
-                raise LinkLost(f"{self.link.spec}: link lost; command {command} not sent")
+                raise LinkLost(
+                    f"{self.link.spec}: link lost; {mavlink_name('MAV_CMD', command)} not sent"
+                )
             with self.link.replies(
                 {M.MAVLINK_MSG_ID_COMMAND_ACK}, lambda m: m.command == command
             ) as acks:
@@ -153,7 +156,8 @@ class CommandClient:
                     self.link.send(build(attempt))
                     ack = await self._await_ack(acks, timeout)
                     if ack is None:
-                        log.debug("command %d: no ack (attempt %d)", command, attempt + 1)
+                        name = mavlink_name("MAV_CMD", command)
+                        log.debug("%s: no ack (attempt %d)", name, attempt + 1)
                         continue
                     if ack.result != MavResult.ACCEPTED:
                         raise CommandRejected(command, ack.result)
@@ -170,7 +174,8 @@ class CommandClient:
                 return None
             if ack.result != MavResult.IN_PROGRESS:
                 return ack
-            log.debug("command %d in progress (%d%%)", ack.command, ack.progress)
+            name = mavlink_name("MAV_CMD", ack.command)
+            log.debug("%s in progress (%d%%)", name, ack.progress)
 
 
 def _params(params: Sequence[float], n: int) -> list[float]:

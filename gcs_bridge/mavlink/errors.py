@@ -7,6 +7,12 @@ timeout, report a rejection, and wait for the link to come back.
 
 from __future__ import annotations
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+# A bad connection string is the grammar's error, shared with the fleet file and the mock: a
+# ValueError raised before any MAVLink is spoken, so not a MavlinkError.
+from vehicle_models.connection import ConnectionStringError
+
 __all__ = [
     "CommandError",
     "CommandRejected",
@@ -21,15 +27,12 @@ __all__ = [
     "MissionTimeout",
     "ModeNotSupported",
     "TransportUnavailable",
+    "mavlink_name",
 ]
 
 
 class MavlinkError(Exception):
     """Base of every error of the bridge's MAVLink layer."""
-
-
-class ConnectionStringError(MavlinkError, ValueError):
-    """A connection string the bridge cannot use; the message names it."""
 
 
 class TransportUnavailable(MavlinkError):
@@ -54,7 +57,9 @@ class CommandRejected(CommandError):
     def __init__(self, command: int, result: int) -> None:
         self.command = command
         self.result = result
-        super().__init__(f"command {command} rejected: {_name(result)}")
+        super().__init__(
+            f"{mavlink_name('MAV_CMD', command)} rejected: {mavlink_name('MAV_RESULT', result)}"
+        )
 
 
 class CommandTimeout(CommandError, TimeoutError):
@@ -63,7 +68,9 @@ class CommandTimeout(CommandError, TimeoutError):
     def __init__(self, command: int, attempts: int) -> None:
         self.command = command
         self.attempts = attempts
-        super().__init__(f"command {command}: no COMMAND_ACK after {attempts} attempts")
+        super().__init__(
+            f"{mavlink_name('MAV_CMD', command)}: no COMMAND_ACK after {attempts} attempts"
+        )
 
 
 class ModeNotSupported(CommandError, ValueError):
@@ -84,7 +91,7 @@ class MissionRejected(MissionError):
 
     def __init__(self, result: int) -> None:
         self.result = result
-        super().__init__(f"mission rejected: {_name(result)}")
+        super().__init__(f"mission rejected: {mavlink_name('MAV_MISSION_RESULT', result)}")
 
 
 class MissionTimeout(MissionError, TimeoutError):
@@ -95,6 +102,11 @@ class MissionMismatch(MissionError):
     """The mission downloaded to confirm an upload differs from what was uploaded."""
 
 
-def _name(value: int) -> str:
-    name = getattr(value, "name", None)
-    return f"{name} ({int(value)})" if name else str(value)
+def mavlink_name(enum: str, value: int) -> str:
+    """`value` of MAVLink enum `enum` by its name: "MAV_RESULT_DENIED (2)", "MAV_CMD 31999"."""
+    number = int(value)
+    entry = mavlink.enums.get(enum, {}).get(number)
+    if entry is not None and not entry.name.endswith("_ENUM_END"):
+        return f"{entry.name} ({number})"
+    name = getattr(value, "name", None)  # a member of ours this pymavlink does not know yet
+    return f"{name} ({number})" if name else f"{enum} {number}"

@@ -31,7 +31,7 @@ import random
 from collections.abc import AsyncIterator, Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import MappingProxyType, TracebackType
+from types import TracebackType
 from typing import TypeVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -39,6 +39,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs_bridge.mavlink.autopilot import MAV_AUTOPILOT_INVALID, UNKNOWN, Autopilot, autopilot_for
 from gcs_bridge.mavlink.codec import MavlinkCodec
 from gcs_bridge.mavlink.errors import HeartbeatTimeout, LinkLost
+from gcs_bridge.mavlink.rates import DATA_STREAM_HZ, DEFAULT_RATES_HZ, resolve_rates
 from gcs_bridge.mavlink.streams import Feed, Message, Replies
 from gcs_bridge.mavlink.tlog import TlogWriter
 from gcs_bridge.mavlink.transport import (
@@ -46,8 +47,8 @@ from gcs_bridge.mavlink.transport import (
     ConnectionSpec,
     Transport,
     TransportClosed,
+    ground_station_spec,
     open_transport,
-    parse_connection,
 )
 
 __all__ = [
@@ -68,29 +69,6 @@ log = logging.getLogger(__name__)
 M = mavlink
 T = TypeVar("T")
 
-# Telemetry the bridge asks for, in Hz of the vehicle's clock (MAV_CMD_SET_MESSAGE_INTERVAL).
-DEFAULT_RATES_HZ: Mapping[str | int, float] = MappingProxyType(
-    {
-        "GLOBAL_POSITION_INT": 4.0,
-        "SYS_STATUS": 2.0,
-        "EXTENDED_SYS_STATE": 2.0,
-        "MISSION_CURRENT": 2.0,
-        "BATTERY_STATUS": 1.0,
-        "VFR_HUD": 2.0,
-        "SYSTEM_TIME": 1.0,
-    }
-)
-# REQUEST_DATA_STREAM groups for ArduPilot before 4.0, which ignores SET_MESSAGE_INTERVAL for
-# some messages; sent first so the per-message intervals that follow win.
-DATA_STREAM_HZ: Mapping[int, int] = MappingProxyType(
-    {
-        M.MAV_DATA_STREAM_EXTENDED_STATUS: 2,
-        M.MAV_DATA_STREAM_POSITION: 4,
-        M.MAV_DATA_STREAM_EXTRA1: 4,
-        M.MAV_DATA_STREAM_EXTRA2: 2,
-        M.MAV_DATA_STREAM_EXTRA3: 1,
-    }
-)
 # Replies someone normally waits for: logged when nobody does.
 _REPLY_IDS = frozenset(
     {
@@ -103,7 +81,7 @@ _REPLY_IDS = frozenset(
         M.MAVLINK_MSG_ID_MISSION_ITEM_INT,
     }
 )
-MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_SAFETY_ARMED: int = M.MAV_MODE_FLAG_SAFETY_ARMED
 
 
 class LinkState(enum.Enum):
@@ -169,7 +147,7 @@ class MavlinkLink:
         target_system: int = 1,
         *,
         gcs_system_id: int = 255,
-        gcs_component_id: int = 190,
+        gcs_component_id: int = M.MAV_COMP_ID_MISSIONPLANNER,
         heartbeat_timeout: float = 5.0,
         heartbeat_interval: float = 1.0,
         rates_hz: Mapping[str | int, float] | None = DEFAULT_RATES_HZ,
@@ -178,9 +156,7 @@ class MavlinkLink:
         seed: int | None = None,
         queue_size: int = 1000,
     ) -> None:
-        self.spec = (
-            connection if isinstance(connection, ConnectionSpec) else parse_connection(connection)
-        )
+        self.spec = ground_station_spec(connection)
         if not 1 <= target_system <= 255 or not 1 <= gcs_system_id <= 255:
             raise ValueError("target_system and gcs_system_id must be in 1..255")
         if heartbeat_timeout <= 0 or heartbeat_interval <= 0:
@@ -191,8 +167,8 @@ class MavlinkLink:
         self.heartbeat_interval = heartbeat_interval
         self.backoff = backoff or Backoff()
         self.codec = MavlinkCodec(gcs_system_id, gcs_component_id)
-        self.target_component = 1  # the autopilot's component, from its HEARTBEAT
-        self._rates = _resolve_rates(rates_hz or {})
+        self.target_component = M.MAV_COMP_ID_AUTOPILOT1  # until its HEARTBEAT says
+        self._rates = resolve_rates(rates_hz or {})
         self._owns_tlog = not isinstance(tlog, TlogWriter) and tlog is not None
         self.tlog = TlogWriter(tlog) if isinstance(tlog, str | Path) else tlog
         self._rng = random.Random(seed)
@@ -421,9 +397,10 @@ class MavlinkLink:
 
     async def _send_heartbeats(self) -> None:
         while True:
+            # heartbeat_encode fills in mavlink_version (3) itself.
             self._write(
-                M.MAVLink_heartbeat_message(
-                    M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3
+                self.codec.mav.heartbeat_encode(
+                    M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE
                 )
             )
             await asyncio.sleep(self.heartbeat_interval)
@@ -524,15 +501,3 @@ class MavlinkLink:
                 raise HeartbeatTimeout(
                     f"{self.spec}: no HEARTBEAT from system {self.target_system} in {timeout:g} s"
                 ) from exc
-
-
-def _resolve_rates(rates: Mapping[str | int, float]) -> dict[int, float]:
-    out: dict[int, float] = {}
-    for key, hz in rates.items():
-        msg_id = key if isinstance(key, int) else getattr(M, f"MAVLINK_MSG_ID_{key.upper()}", None)
-        if msg_id is None:
-            raise ValueError(f"rates_hz: unknown MAVLink message {key!r}")
-        if not hz == hz:  # NaN
-            raise ValueError(f"rates_hz.{key}: rate must be a number")
-        out[int(msg_id)] = float(hz)
-    return out

@@ -39,7 +39,8 @@ __all__ = ["MissionClient", "MissionItem", "MissionResult"]
 log = logging.getLogger(__name__)
 
 M = mavlink
-MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_WAYPOINT: int = M.MAV_CMD_NAV_WAYPOINT
+MAV_MISSION_TYPE_MISSION: int = M.MAV_MISSION_TYPE_MISSION
 # Each global frame has a float and an _INT spelling that mean the same; items keep the _INT one.
 _INT_FRAME: dict[int, int] = {
     MavFrame.GLOBAL: MavFrame.GLOBAL_INT,
@@ -48,7 +49,23 @@ _INT_FRAME: dict[int, int] = {
 }
 _FLOAT_FRAME: dict[int, int] = {v: k for k, v in _INT_FRAME.items()}
 # MISSION_ITEM_INT x/y: metres * 1e4 in local frames, degrees * 1e7 otherwise.
-_LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 12, 20, 21, 22, 23, 24})
+_LOCAL_FRAMES = frozenset(
+    {
+        M.MAV_FRAME_LOCAL_NED,
+        M.MAV_FRAME_LOCAL_ENU,
+        M.MAV_FRAME_LOCAL_OFFSET_NED,
+        M.MAV_FRAME_BODY_NED,
+        M.MAV_FRAME_BODY_OFFSET_NED,
+        M.MAV_FRAME_BODY_FRD,
+        M.MAV_FRAME_LOCAL_FRD,
+        M.MAV_FRAME_LOCAL_FLU,
+        # Numbers past MAV_FRAME_LOCAL_FLU that this pymavlink does not name; kept local, as
+        # they always were here.
+        22,
+        23,
+        24,
+    }
+)
 _REQUESTS = frozenset({M.MAVLINK_MSG_ID_MISSION_REQUEST_INT, M.MAVLINK_MSG_ID_MISSION_REQUEST})
 _ITEMS = frozenset({M.MAVLINK_MSG_ID_MISSION_ITEM_INT, M.MAVLINK_MSG_ID_MISSION_ITEM})
 # Verification tolerances: legacy MISSION_ITEM carries float32 degrees (~0.4 m at 40 deg).
@@ -59,22 +76,22 @@ _ALT_TOL_M = 1e-3
 class MissionResult(enum.IntEnum):
     """MAV_MISSION_RESULT of MISSION_ACK."""
 
-    ACCEPTED = 0
-    ERROR = 1
-    UNSUPPORTED_FRAME = 2
-    UNSUPPORTED = 3
-    NO_SPACE = 4
-    INVALID = 5
-    INVALID_PARAM1 = 6
-    INVALID_PARAM2 = 7
-    INVALID_PARAM3 = 8
-    INVALID_PARAM4 = 9
-    INVALID_PARAM5_X = 10
-    INVALID_PARAM6_Y = 11
-    INVALID_PARAM7 = 12
-    INVALID_SEQUENCE = 13
-    DENIED = 14
-    OPERATION_CANCELLED = 15
+    ACCEPTED = M.MAV_MISSION_ACCEPTED
+    ERROR = M.MAV_MISSION_ERROR
+    UNSUPPORTED_FRAME = M.MAV_MISSION_UNSUPPORTED_FRAME
+    UNSUPPORTED = M.MAV_MISSION_UNSUPPORTED
+    NO_SPACE = M.MAV_MISSION_NO_SPACE
+    INVALID = M.MAV_MISSION_INVALID
+    INVALID_PARAM1 = M.MAV_MISSION_INVALID_PARAM1
+    INVALID_PARAM2 = M.MAV_MISSION_INVALID_PARAM2
+    INVALID_PARAM3 = M.MAV_MISSION_INVALID_PARAM3
+    INVALID_PARAM4 = M.MAV_MISSION_INVALID_PARAM4
+    INVALID_PARAM5_X = M.MAV_MISSION_INVALID_PARAM5_X
+    INVALID_PARAM6_Y = M.MAV_MISSION_INVALID_PARAM6_Y
+    INVALID_PARAM7 = M.MAV_MISSION_INVALID_PARAM7
+    INVALID_SEQUENCE = M.MAV_MISSION_INVALID_SEQUENCE
+    DENIED = M.MAV_MISSION_DENIED
+    OPERATION_CANCELLED = M.MAV_MISSION_OPERATION_CANCELLED
 
 
 def _result(value: int) -> MissionResult | int:
@@ -181,7 +198,7 @@ def decode_item(msg: Message) -> MissionItem:
 class MissionClient:
     """Mission transfers with the link's vehicle, one at a time."""
 
-    def __init__(self, link: MavlinkLink, *, mission_type: int = 0) -> None:
+    def __init__(self, link: MavlinkLink, *, mission_type: int = MAV_MISSION_TYPE_MISSION) -> None:
         self.link = link
         self.mission_type = mission_type
         self._lock = asyncio.Lock()
@@ -191,7 +208,7 @@ class MissionClient:
         return (self.link.target_system, self.link.target_component)
 
     def _ours(self, msg: Message) -> bool:
-        return getattr(msg, "mission_type", 0) == self.mission_type
+        return getattr(msg, "mission_type", MAV_MISSION_TYPE_MISSION) == self.mission_type
 
     async def _home_is_item_0(self, timeout: float) -> bool:
         await self.link.wait_heartbeat(timeout)  # the flavour comes from the HEARTBEAT

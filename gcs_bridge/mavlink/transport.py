@@ -1,11 +1,15 @@
 """Byte transports under a MAVLink link: TCP client, UDP listen, UDP send, serial.
 
-Connection strings are the fleet file's, read from the ground station's side:
+Connection strings are the fleet file's (`vehicle_models.connection` is their grammar), read
+from the ground station's side:
 
     tcp:HOST:PORT          connect to a TCP server (ArduPilot SITL's SERIAL0)
     udpin:HOST:PORT        listen; reply to whoever sent the last datagram
     udpout:HOST:PORT       send to that address (also `udp:HOST:PORT`)
     serial:DEVICE:BAUD     a serial port (needs pyserial)
+
+Port 0 (a free port) only works where the ground station listens, so `ground_station_spec`
+refuses it for tcp and udpout.
 
 A transport only moves bytes: `read()` returns the next chunk (a TCP segment,
 a datagram), `write()` never blocks (a stalled peer loses packets rather than
@@ -20,29 +24,23 @@ import contextlib
 import logging
 import random
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
-from gcs_bridge.mavlink.errors import ConnectionStringError, TransportUnavailable
+from gcs_bridge.mavlink.errors import TransportUnavailable
+from vehicle_models.connection import ConnectionSpec, ConnectionStringError, parse_connection
 
 __all__ = [
     "Backoff",
     "ConnectionSpec",
     "Transport",
     "TransportClosed",
+    "ground_station_spec",
     "open_transport",
     "parse_connection",
 ]
 
 log = logging.getLogger(__name__)
 
-Kind = Literal["tcp", "udpin", "udpout", "serial"]
-_KINDS: dict[str, Kind] = {
-    "tcp": "tcp",
-    "udpin": "udpin",
-    "udpout": "udpout",
-    "udp": "udpout",
-    "serial": "serial",
-}
 # A peer that does not read for this long a backlog is stalled: drop, do not buffer forever.
 MAX_WRITE_BACKLOG = 1 << 20
 
@@ -51,48 +49,19 @@ class TransportClosed(ConnectionError):
     """The connection ended (EOF, reset, or closed by us)."""
 
 
-@dataclass(frozen=True, slots=True)
-class ConnectionSpec:
-    """A parsed connection string; for `serial`, `host` is the device and `port` the baud."""
+def ground_station_spec(connection: str | ConnectionSpec) -> ConnectionSpec:
+    """The spec the bridge opens; `ConnectionStringError` for a string it cannot use.
 
-    kind: Kind
-    host: str
-    port: int
-
-    def __str__(self) -> str:
-        return f"{self.kind}:{self.host}:{self.port}"
-
-    @property
-    def is_stream(self) -> bool:
-        """A byte stream with a connection to re-open (TCP, serial), not datagrams."""
-        return self.kind in ("tcp", "serial")
-
-
-def parse_connection(text: str) -> ConnectionSpec:
-    """Parse a connection string; `ConnectionStringError` names what is wrong."""
-    head, sep, rest = text.strip().partition(":")
-    kind = _KINDS.get(head.lower())
-    if not sep or kind is None:
+    Port 0 asks for a free port, which only a listener can pick: udpin may, but tcp and
+    udpout connect and send to HOST:PORT, so they need the real one.
+    """
+    spec = connection if isinstance(connection, ConnectionSpec) else parse_connection(connection)
+    if spec.port == 0 and spec.kind in ("tcp", "udpout"):
         raise ConnectionStringError(
-            f"connection {text!r}: expected tcp:HOST:PORT, udpin:HOST:PORT, "
-            "udpout:HOST:PORT, udp:HOST:PORT or serial:DEVICE:BAUD"
+            f"connection {str(connection)!r}: port 0 is no port to connect to; "
+            "only udpin (the ground station listens) may pick a free one"
         )
-    if kind != "serial" and rest.startswith("//"):
-        rest = rest[2:]  # tcp://HOST:PORT
-    host, sep, number = rest.rpartition(":")
-    if not sep or not host:
-        what = "DEVICE:BAUD" if kind == "serial" else "HOST:PORT"
-        raise ConnectionStringError(f"connection {text!r}: expected {head}:{what}")
-    try:
-        value = int(number)
-    except ValueError as exc:
-        raise ConnectionStringError(f"connection {text!r}: {number!r} is not a number") from exc
-    if kind == "serial":
-        if value <= 0:
-            raise ConnectionStringError(f"connection {text!r}: baud {value} must be positive")
-    elif not 0 <= value <= 65535 or (kind in ("tcp", "udpout") and value == 0):
-        raise ConnectionStringError(f"connection {text!r}: port {value} is out of range")
-    return ConnectionSpec(kind, host.strip("[]"), value)
+    return spec
 
 
 class Transport(Protocol):

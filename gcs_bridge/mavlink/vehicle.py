@@ -43,9 +43,7 @@ log = logging.getLogger(__name__)
 
 M = mavlink
 FORCE_ARM_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: skip the pre-arm / in-air checks
-SPEED_TYPE_AIRSPEED, SPEED_TYPE_GROUND = 0, 1
 NO_CHANGE = -1.0
-MAV_DO_REPOSITION_FLAGS_CHANGE_MODE = 1
 
 
 class Vehicle:
@@ -192,7 +190,7 @@ class Vehicle:
         retries: int = 3,
     ) -> None:
         """MAV_CMD_DO_REPOSITION (COMMAND_INT, degE7) to `alt` m above home."""
-        params = (speed_mps, MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0.0, float("nan"))
+        params = (speed_mps, M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0.0, float("nan"))
         await self.commands.send_int(
             M.MAV_CMD_DO_REPOSITION,
             params,
@@ -211,7 +209,7 @@ class Vehicle:
         self, speed_mps: float, *, ground: bool = True, timeout: float = 2.0, retries: int = 3
     ) -> None:
         """MAV_CMD_DO_CHANGE_SPEED (ground speed by default; throttle unchanged)."""
-        kind = SPEED_TYPE_GROUND if ground else SPEED_TYPE_AIRSPEED
+        kind = M.SPEED_TYPE_GROUNDSPEED if ground else M.SPEED_TYPE_AIRSPEED
         params = (float(kind), float(speed_mps), NO_CHANGE)
         await self._long(M.MAV_CMD_DO_CHANGE_SPEED, params, timeout, retries)
 

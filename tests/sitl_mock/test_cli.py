@@ -15,7 +15,7 @@ import yaml
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from tests.paths import ROOT
-from tests.sitl_mock.conftest import GCS_COMPID, GCS_SYSID, mav_client
+from tests.sitl_mock.helpers import GCS_COMPID, GCS_SYSID, mav_client
 
 pytestmark = pytest.mark.timeout(60)
 

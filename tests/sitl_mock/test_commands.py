@@ -9,7 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import BatteryDrop, FaultConfig, MockFleet
-from tests.sitl_mock.conftest import MavClient, fleet_config, mav_client, uav, ugv
+from tests.sitl_mock.helpers import MavClient, fleet_config, mav_client, uav, ugv
 from vehicle_models.power import UavPowerCurve
 
 pytestmark = pytest.mark.timeout(60)

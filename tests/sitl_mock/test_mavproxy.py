@@ -11,8 +11,7 @@ from pathlib import Path
 import pytest
 
 from sitl_mock import MockFleet
-from tests.sitl_mock.conftest import fleet_config, mav_client
-from tests.sitl_mock.test_mission_protocol import items_for, upload
+from tests.sitl_mock.helpers import fleet_config, items_for, mav_client, upload
 
 pytest.importorskip(
     "MAVProxy", reason="MAVProxy is not installed (pip install MAVProxy); it is not a test dep"

@@ -9,7 +9,7 @@ from typing import Any, TypeVar
 import pytest
 
 from sitl_mock import MockFleet
-from tests.sitl_mock.conftest import fleet_config, ugv
+from tests.sitl_mock.helpers import fleet_config, ugv
 from vehicle_models.power import UavPowerCurve
 
 mavsdk_asyncio = pytest.importorskip("mavsdk.asyncio", reason="mavsdk>=4 is not installed")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 from typing import Any
 
 import pytest
@@ -10,51 +9,19 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock import FaultConfig, MockFleet
 from sitl_mock.mission import MissionAck
-from tests.sitl_mock.conftest import MavClient, fleet_config, mav_client, uav
+from tests.sitl_mock.helpers import (
+    MavClient,
+    fleet_config,
+    item_msg,
+    items_for,
+    mav_client,
+    uav,
+    upload,
+)
 
 pytestmark = pytest.mark.timeout(60)
 
 M = mavlink
-ITEM_INT = M.MAVLink_mission_item_int_message
-
-
-def items_for(fleet: MockFleet) -> list[tuple[int, int, float, float, float]]:
-    """(command, frame, lat, lon, alt): home, takeoff, two waypoints, land."""
-    la, lo, _ = fleet.frame.to_geodetic(1200.0, 1000.0)
-    lb, lob, _ = fleet.frame.to_geodetic(1200.0, 1200.0)
-    return [
-        (16, 0, 0.0, 0.0, 0.0),
-        (22, 6, 0.0, 0.0, 20.0),
-        (16, 6, la, lo, 20.0),
-        (16, 6, lb, lob, 25.0),
-        (21, 6, lb, lob, 0.0),
-    ]
-
-
-def item_msg(seq: int, spec: tuple[int, int, float, float, float], target: int = 1) -> Any:
-    cmd, frame, lat, lon, alt = spec
-    return ITEM_INT(
-        target, 1, seq, frame, cmd, 0, 1, 0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), alt, 0
-    )
-
-
-async def upload(
-    c: MavClient, specs: list[tuple[int, int, float, float, float]], *, resend_s: float = 5.0
-) -> Any:
-    """A GCS upload that answers every request and, hearing nothing, repeats its last packet."""
-    last: Any = M.MAVLink_mission_count_message(1, 1, len(specs), 0)
-    c.send(last)
-    async with asyncio.timeout(40):
-        while True:
-            try:
-                msg = await c.expect_any(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout=resend_s)
-            except TimeoutError:
-                c.send(last)  # our packet or the answer was lost
-                continue
-            if msg.get_type() == "MISSION_ACK":
-                return msg
-            last = item_msg(msg.seq, specs[msg.seq])
-            c.send(last)
 
 
 async def download(c: MavClient) -> list[Any]:

@@ -11,13 +11,29 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from sitl_mock import ConnectionSpec, MockFleet, TransportError, parse_connection
-from tests.sitl_mock.conftest import fleet_config
+import sitl_mock
+from sitl_mock import (
+    ConnectionSpec,
+    MockFleet,
+    TransportError,
+    parse_connection,
+    servable,
+    vehicle_listens,
+)
+from tests.sitl_mock.helpers import fleet_config
+from vehicle_models import connection
 
 pytestmark = pytest.mark.timeout(30)
 
 REQUEST_MESSAGE = mavlink.MAV_CMD_REQUEST_MESSAGE
 AUTOPILOT_VERSION = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+
+
+def test_the_grammar_is_the_fleet_files() -> None:
+    """sitl_mock re-exports the one connection grammar; it does not define its own."""
+    assert sitl_mock.parse_connection is connection.parse_connection
+    assert sitl_mock.ConnectionSpec is connection.ConnectionSpec
+    assert issubclass(TransportError, connection.ConnectionStringError)
 
 
 @pytest.mark.parametrize(
@@ -29,20 +45,22 @@ AUTOPILOT_VERSION = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
         ("udpout:127.0.0.2:14552", ConnectionSpec("udpout", "127.0.0.2", 14552)),
         ("udp:127.0.0.1:14550", ConnectionSpec("udpout", "127.0.0.1", 14550)),
         ("udpout:127.0.0.1:0", ConnectionSpec("udpout", "127.0.0.1", 0)),
+        ("tcp:[::1]:0", ConnectionSpec("tcp", "::1", 0)),
     ],
 )
-def test_connection_strings_parse(text: str, spec: ConnectionSpec) -> None:
-    """The fleet file's strings keep the GCS's view; udp: is udpout, as in gcs-bridge."""
-    assert parse_connection(text) == spec
+def test_loopback_connections_are_servable(text: str, spec: ConnectionSpec) -> None:
+    """The fleet file's strings keep the GCS's view (udp: is udpout, as in gcs-bridge); the
+    mock serves loopback hosts, localhost as 127.0.0.1."""
+    assert servable(text) == spec
 
 
 @pytest.mark.parametrize(
-    ("text", "vehicle_listens"),
+    ("text", "vehicle_listens_there"),
     [("tcp:127.0.0.1:5760", True), ("udpout:127.0.0.1:1", True), ("udpin:127.0.0.1:1", False)],
 )
-def test_the_vehicle_listens_where_the_gcs_does_not(text: str, vehicle_listens: bool) -> None:
+def test_the_vehicle_listens_where_the_gcs_does_not(text: str, vehicle_listens_there: bool) -> None:
     """tcp/udpout: the GCS reaches out, so the vehicle binds; udpin: the GCS binds."""
-    assert parse_connection(text).vehicle_listens is vehicle_listens
+    assert vehicle_listens(parse_connection(text)) is vehicle_listens_there
 
 
 @pytest.mark.parametrize(
@@ -50,17 +68,25 @@ def test_the_vehicle_listens_where_the_gcs_does_not(text: str, vehicle_listens: 
     [
         "tcp:0.0.0.0:5760",
         "udpin:192.168.1.5:14550",
+        "udpin:[2001:db8::1]:14550",
         "tcp:example.com:1",
-        "serial:/dev/x",
+        "serial:/dev/ttyUSB0:57600",
         "udpin:127.0.0.1:0",
-        "tcpin:127.0.0.1:5760",
-        "udpout:127.0.0.1:70000",
     ],
 )
 def test_unservable_connections_are_refused(text: str) -> None:
-    """Non-loopback hosts, a udpin with no port to send to, tcpin and junk: a typed error."""
+    """Non-loopback hosts, serial ports and a udpin with no port to send to: TransportError."""
     with pytest.raises(TransportError, match="connection"):
-        parse_connection(text)
+        servable(text)
+
+
+@pytest.mark.parametrize(
+    "text", ["serial:/dev/x", "tcpin:127.0.0.1:5760", "udpout:127.0.0.1:70000", "tcp:h:port"]
+)
+def test_strings_outside_the_grammar_are_refused(text: str) -> None:
+    """A string the grammar refuses is its ConnectionStringError, naming the connection."""
+    with pytest.raises(connection.ConnectionStringError, match="connection"):
+        servable(text)
 
 
 class _Gcs(asyncio.DatagramProtocol):

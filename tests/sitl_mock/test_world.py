@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sitl_mock.world import EventKind, LandedState, World
-from tests.sitl_mock.conftest import fleet_config, uav, ugv
+from tests.sitl_mock.helpers import fleet_config, uav, ugv
 from vehicle_models.power import ChargeCurve, UavPowerCurve, UgvPowerCurve
 
 PE_A = UavPowerCurve()

@@ -44,6 +44,14 @@ def test_default_connections_follow_sitl():
         (lambda d: d["depots"][0].update(x="far"), "depots.0.x"),
         (lambda d: d.update(colour="red"), "colour: Extra inputs are not permitted"),
         (lambda d: d["vehicles"][0].update(max_speed_mps=float("nan")), "vehicles.0.max_speed_mps"),
+        (
+            lambda d: d["vehicles"][0].update(connection="tcp:127.0.0.1:port"),
+            "vehicles.0.connection: connection 'tcp:127.0.0.1:port': port 'port' is not a number",
+        ),
+        (
+            lambda d: d["vehicles"][2].update(connection="tcpin:0.0.0.0:5760"),
+            "vehicles.2.connection: connection 'tcpin:0.0.0.0:5760': tcpin",
+        ),
     ],
 )
 def test_broken_field_is_named(corridor_doc, mutate, expected):
@@ -55,6 +63,33 @@ def test_broken_field_is_named(corridor_doc, mutate, expected):
     message = str(info.value)
     assert "\n" not in message
     assert expected in message
+
+
+def test_connections_are_kept_as_written(corridor_doc):
+    """A valid connection string passes the grammar at load and is kept as the file wrote it."""
+    doc = yaml.safe_load(yaml.safe_dump(corridor_doc))
+    doc["vehicles"][0]["connection"] = "udp:127.0.0.1:14550"
+    doc["vehicles"][1]["connection"] = "tcp://[::1]:5770"
+    cfg = parse_fleet(doc, "fleet.yaml")
+    assert [cfg.connection(v) for v in cfg.vehicles] == [
+        "udp:127.0.0.1:14550",
+        "tcp://[::1]:5770",
+        "tcp:127.0.0.1:5780",
+    ]
+
+
+def test_a_bad_connection_in_a_file_is_one_line(tmp_path):
+    """load_fleet on a file with a bad connection: one line naming the file and the field."""
+    doc = yaml.safe_load((ROOT / "configs/fleet.yaml").read_text())
+    doc["vehicles"][1]["connection"] = "udpout:localhost:70000"
+    p = tmp_path / "fleet.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    with pytest.raises(FleetConfigError) as info:
+        load_fleet(p)
+    assert str(info.value) == (
+        f"{p}: vehicles.1.connection: connection 'udpout:localhost:70000': "
+        "port 70000 is out of range 0-65535"
+    )
 
 
 def test_yaml_syntax_error_names_line(tmp_path):

@@ -21,28 +21,12 @@ from gcs_bridge.mavlink import (
     MissionTimeout,
 )
 from sitl_mock import FaultConfig, MockFleet
-from tests.gcs_bridge.conftest import FakeVehicle, fake_vehicle
+from tests.gcs_bridge.mavlink.helpers import TAKEOFF, WAYPOINT, FakeVehicle, fake_vehicle, square
 from vehicle_models.fleet import FleetConfig
-from vehicle_models.geo import LocalFrame
 
 pytestmark = pytest.mark.timeout(40)
 
 M = mavlink
-TAKEOFF, WAYPOINT, LAND = 22, 16, 21
-
-
-def square(config: FleetConfig, start: tuple[float, float], alt: float = 20.0) -> list[MissionItem]:
-    """Take off, two waypoints 150 m away, land: the real items, without a home."""
-    frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
-    x, y = start
-    a = frame.to_geodetic(x + 150.0, y)
-    b = frame.to_geodetic(x + 150.0, y + 150.0)
-    return [
-        MissionItem(TAKEOFF, alt=alt),
-        MissionItem(WAYPOINT, lat=a[0], lon=a[1], alt=alt, p1=1.0),
-        MissionItem(WAYPOINT, lat=b[0], lon=b[1], alt=alt + 5.0),
-        MissionItem(LAND, lat=b[0], lon=b[1]),
-    ]
 
 
 # MissionItem --------------------------------------------------------------------------

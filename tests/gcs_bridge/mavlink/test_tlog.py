@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_bridge.mavlink import MavlinkLink, TlogWriter
 from sitl_mock import MockFleet
-from tests.gcs_bridge.conftest import first_message
+from tests.gcs_bridge.mavlink.helpers import first_message
 from vehicle_models.fleet import FleetConfig
 
 pytestmark = pytest.mark.timeout(30)

@@ -20,8 +20,7 @@ from gcs_bridge.mavlink import (
     open_vehicle,
 )
 from sitl_mock import MockFleet
-from tests.gcs_bridge.conftest import FakeVehicle, fake_vehicle
-from tests.gcs_bridge.test_mission_client import square
+from tests.gcs_bridge.mavlink.helpers import FakeVehicle, fake_vehicle, square
 from vehicle_models.fleet import FleetConfig
 
 pytestmark = pytest.mark.timeout(40)

@@ -13,8 +13,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+import gcs_bridge.mavlink as mavlink_layer
 from gcs_bridge.mavlink import (
     ARDUCOPTER,
+    ARDUPLANE,
     ARDUROVER,
     PX4,
     UNKNOWN,
@@ -32,7 +34,8 @@ from gcs_bridge.mavlink import (
 from gcs_bridge.mavlink.link import Backoff
 from gcs_bridge.mavlink.transport import TransportUnavailable, open_transport
 from sitl_mock import FaultConfig, MockFleet
-from tests.gcs_bridge.conftest import FakeVehicle, fake_vehicle, first_message
+from tests.gcs_bridge.mavlink.helpers import FakeVehicle, fake_vehicle, first_message
+from vehicle_models import connection
 from vehicle_models.fleet import FleetConfig
 
 pytestmark = pytest.mark.timeout(30)
@@ -51,27 +54,35 @@ async def first_event(link: MavlinkLink, kind: LinkEventKind) -> float:
 # Connection strings -----------------------------------------------------------------
 
 
+def test_the_grammar_is_the_fleet_files() -> None:
+    """gcs_bridge.mavlink re-exports the one connection grammar; it does not define its own."""
+    assert mavlink_layer.parse_connection is connection.parse_connection
+    assert mavlink_layer.ConnectionSpec is connection.ConnectionSpec
+    assert mavlink_layer.ConnectionStringError is connection.ConnectionStringError
+
+
 @pytest.mark.parametrize(
     ("text", "spec"),
     [
         ("tcp:127.0.0.1:5760", ConnectionSpec("tcp", "127.0.0.1", 5760)),
-        ("udpin:0.0.0.0:14550", ConnectionSpec("udpin", "0.0.0.0", 14550)),
-        ("udpout:127.0.0.1:14550", ConnectionSpec("udpout", "127.0.0.1", 14550)),
         ("udp:127.0.0.1:14550", ConnectionSpec("udpout", "127.0.0.1", 14550)),
-        ("serial:/dev/ttyUSB0:57600", ConnectionSpec("serial", "/dev/ttyUSB0", 57600)),
         ("udpin:127.0.0.1:0", ConnectionSpec("udpin", "127.0.0.1", 0)),
+        ("udpin:[::1]:14550", ConnectionSpec("udpin", "::1", 14550)),
+        ("serial:/dev/ttyUSB0:57600", ConnectionSpec("serial", "/dev/ttyUSB0", 57600)),
     ],
 )
-def test_connection_strings_parse(text: str, spec: ConnectionSpec) -> None:
-    """The fleet file's connection strings parse into kind, host/device and port/baud."""
-    assert parse_connection(text) == spec
+def test_a_link_takes_the_fleet_files_strings(text: str, spec: ConnectionSpec) -> None:
+    """A link parses its connection with the grammar; udpin may ask for a free port."""
+    assert MavlinkLink(text).spec == spec
 
 
 @pytest.mark.parametrize(
-    "text", ["", "tcp", "tcp:127.0.0.1", "ftp:host:1", "tcp:h:port", "tcp:h:0", "udpout:h:70000"]
+    "text",
+    ["", "tcp", "tcp:127.0.0.1", "ftp:host:1", "tcp:h:port", "tcp:h:0", "udpout:h:0", "udp:h:0"],
 )
 def test_bad_connection_strings_raise_one_clear_error(text: str) -> None:
-    """A bad connection string is a ConnectionStringError naming it, at construction."""
+    """A bad connection string, or port 0 where the ground station must connect or send, is a
+    ConnectionStringError naming it, at construction."""
     with pytest.raises(ConnectionStringError, match="connection"):
         MavlinkLink(text)
 
@@ -110,6 +121,19 @@ def test_flavours_know_home_and_modes() -> None:
     assert PX4.set_mode_params("AUTO") == (1.0, 4.0, 4.0)
     assert PX4.mode_name((4 << 16) | (4 << 24)) == "AUTO.MISSION"
     assert ARDUCOPTER.mode_name(99) == "MODE(99)"
+
+
+def test_ardupilot_mode_numbers_agree_with_mavutil() -> None:
+    """The ArduPilot flavours' modes (from ardupilotmega.xml) have mavutil's numbers and names."""
+    from pymavlink import mavutil  # here: importing mavutil sets process-wide dialect state
+
+    tables = [
+        (ARDUCOPTER, mavutil.mode_mapping_acm),
+        (ARDUROVER, mavutil.mode_mapping_rover),
+        (ARDUPLANE, mavutil.mode_mapping_apm),
+    ]
+    for flavour, table in tables:
+        assert {table[number]: number for number in flavour.modes.values()} == dict(flavour.modes)
 
 
 # Against the mock -----------------------------------------------------------------------
@@ -153,6 +177,27 @@ async def test_udpin_link_hears_a_vehicle_sending_to_it(mavlink_fleet: FleetConf
             assert link.flavour is ARDUROVER
             endpoint = fleet.endpoints["ugv1"]
             await fleet.wait_until(lambda w: endpoint.received > 0, timeout=5)
+
+
+def _has_ipv6_loopback() -> bool:
+    try:
+        with socket.socket(socket.AF_INET6) as s:
+            s.bind(("::1", 0))
+    except OSError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _has_ipv6_loopback(), reason="this machine has no IPv6 loopback")
+async def test_ipv6_loopback_in_brackets(mavlink_fleet: FleetConfig) -> None:
+    """tcp:[::1]:PORT: the mock serves IPv6 loopback, and the string it gives the GCS works."""
+    conns = {"uav1": "tcp:[::1]:0"}
+    async with MockFleet(mavlink_fleet, speedup=20, base_port=0, connections=conns) as fleet:
+        conn = fleet.connection("uav1")
+        assert conn.startswith("tcp:[::1]:")
+        async with MavlinkLink(conn, 1) as link:
+            await link.wait_heartbeat(timeout=5)
+            assert link.flavour is ARDUCOPTER
 
 
 async def test_messages_are_filtered_by_system_id() -> None:
@@ -285,6 +330,9 @@ def test_backoff_grows_jittered_and_capped() -> None:
 # The codec's framing ---------------------------------------------------------------------
 
 
+MAX_FRAME = 280  # a signed MAVLink 2 frame with a 255-byte payload
+
+
 def _packets(n: int) -> list[bytes]:
     mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
     out = []
@@ -308,13 +356,21 @@ def test_codec_decodes_every_packet_after_any_garbage(
     garbage: bytes, n: int, cuts: list[int]
 ) -> None:
     """Whatever bytes come first, and however the stream is chunked, the packets after them
-    all decode, in order, by the time they have arrived."""
+    all decode, in order, once the longest frame's worth of bytes has followed them.
+
+    A stray start marker in the garbage can announce a frame longer than what has come yet;
+    like any streaming MAVLink parser, the codec waits for its CRC before it resynchronises,
+    so the packets behind it decode when at most `MAX_FRAME` more bytes have arrived (at
+    1 Hz heartbeats, within a few packets).
+    """
     packets = _packets(n)
-    stream = garbage + b"".join(packets)
+    trailer = b"".join(_packets(2 * (MAX_FRAME // 21 + 1)))  # 21-byte heartbeats and more
+    stream = garbage + b"".join(packets) + trailer
     codec = MavlinkCodec()
     out = []
     bounds = sorted({c % (len(stream) + 1) for c in cuts} | {0, len(stream)})
     for a, b in itertools.pairwise(bounds):
         out.extend(codec.feed(stream[a:b]))
     decoded = [bytes(m.get_msgbuf()) for m in out]
-    assert decoded[len(decoded) - n :] == packets
+    start = len(decoded) - n - len(_packets(2 * (MAX_FRAME // 21 + 1)))
+    assert start >= 0 and decoded[start : start + n] == packets

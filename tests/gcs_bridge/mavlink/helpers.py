@@ -1,0 +1,151 @@
+"""Helpers of the MAVLink-layer tests: a scripted fake vehicle and a small mission.
+
+`FakeVehicle` is a TCP server on loopback speaking MAVLink with its own
+pymavlink codec: it can print text before MAVLink (as ArduPilot SITL does on
+its first port), send heartbeats of any autopilot flavour, and answer (or not
+answer) what the bridge sends through a handler, so tests can script the
+quirks the mock autopilot does not have.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator, Callable
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs_bridge.mavlink import MissionItem
+from vehicle_models.fleet import FleetConfig
+from vehicle_models.geo import LocalFrame
+
+M = mavlink
+TAKEOFF, WAYPOINT, LAND = M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LAND
+
+Handler = Callable[["FakeVehicle", Any], None]
+
+
+def square(config: FleetConfig, start: tuple[float, float], alt: float = 20.0) -> list[MissionItem]:
+    """Take off, two waypoints 150 m away, land: the real items, without a home."""
+    frame = LocalFrame(config.origin.lat, config.origin.lon, config.origin.alt)
+    x, y = start
+    a = frame.to_geodetic(x + 150.0, y)
+    b = frame.to_geodetic(x + 150.0, y + 150.0)
+    return [
+        MissionItem(TAKEOFF, alt=alt),
+        MissionItem(WAYPOINT, lat=a[0], lon=a[1], alt=alt, p1=1.0),
+        MissionItem(WAYPOINT, lat=b[0], lon=b[1], alt=alt + 5.0),
+        MissionItem(LAND, lat=b[0], lon=b[1]),
+    ]
+
+
+class FakeVehicle:
+    """A scripted MAVLink vehicle behind a loopback TCP server (one client at a time)."""
+
+    def __init__(
+        self,
+        *,
+        system_id: int = 1,
+        autopilot: int = M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+        mav_type: int = M.MAV_TYPE_QUADROTOR,
+        prefix: bytes = b"",
+        heartbeat_s: float | None = 0.1,
+        handler: Handler | None = None,
+    ) -> None:
+        self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=1)
+        self.mav.robust_parsing = True
+        self.autopilot = autopilot
+        self.mav_type = mav_type
+        self.prefix = prefix
+        self.heartbeat_s = heartbeat_s
+        self.handler = handler
+        self.heartbeats_on = True
+        self.received: list[Any] = []
+        self.writer: asyncio.StreamWriter | None = None
+        self.connected = asyncio.Event()
+        self._server: asyncio.Server | None = None
+        self._tasks: set[asyncio.Task[None]] = set()
+        self.port = 0
+
+    @property
+    def connection(self) -> str:
+        return f"tcp:127.0.0.1:{self.port}"
+
+    def heartbeat(self, system_id: int | None = None) -> bytes:
+        msg = M.MAVLink_heartbeat_message(self.mav_type, self.autopilot, 0, 0, 3, 3)
+        if system_id is None:
+            return bytes(msg.pack(self.mav))
+        other = M.MAVLink(None, srcSystem=system_id, srcComponent=1)
+        return bytes(msg.pack(other))
+
+    def send(self, msg: Any) -> None:
+        if self.writer is not None and not self.writer.is_closing():
+            self.writer.write(bytes(msg.pack(self.mav)))
+
+    def send_raw(self, data: bytes) -> None:
+        if self.writer is not None and not self.writer.is_closing():
+            self.writer.write(data)
+
+    def of_type(self, msg_type: str) -> list[Any]:
+        return [m for m in self.received if m.get_type() == msg_type]
+
+    async def start(self, port: int = 0) -> FakeVehicle:
+        self._server = await asyncio.start_server(self._client, "127.0.0.1", port)
+        self.port = self._server.sockets[0].getsockname()[1]
+        return self
+
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        self.writer = writer
+        writer.write(self.prefix)
+        self.connected.set()
+        beat = asyncio.create_task(self._beat())
+        self._tasks.add(beat)
+        try:
+            while data := await reader.read(65536):
+                for msg in self.mav.parse_buffer(data) or []:
+                    if msg.get_type() == "BAD_DATA":
+                        continue
+                    self.received.append(msg)
+                    if self.handler is not None and msg.get_type() != "HEARTBEAT":
+                        self.handler(self, msg)
+        except ConnectionError:
+            pass
+        finally:
+            beat.cancel()
+            self._tasks.discard(beat)
+            writer.close()
+
+    async def _beat(self) -> None:
+        while self.heartbeat_s is not None:
+            if self.heartbeats_on:
+                self.send_raw(self.heartbeat())
+            await asyncio.sleep(self.heartbeat_s)
+
+    async def close(self) -> None:
+        for task in list(self._tasks):
+            task.cancel()
+        if self.writer is not None:
+            self.writer.close()
+        if self._server is not None:
+            self._server.close()
+            await self._server.wait_closed()
+
+
+async def first_message(source: AsyncIterator[Any], msg_type: str, timeout: float = 5.0) -> Any:
+    """The first message of `msg_type` from a link's `messages()`; TimeoutError if none comes."""
+    async with asyncio.timeout(timeout):
+        async for msg in source:
+            if msg.get_type() == msg_type:
+                return msg
+    raise AssertionError(f"the stream ended before a {msg_type}")
+
+
+@contextlib.asynccontextmanager
+async def fake_vehicle(**kw: Any) -> AsyncIterator[FakeVehicle]:
+    fake = FakeVehicle(**kw)
+    await fake.start()
+    try:
+        yield fake
+    finally:
+        await fake.close()
