@@ -69,11 +69,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from rich.console import Console
 from rich.table import Table
 
-from gcs_bridge.execution import to_wire
-from gcs_bridge.live import StepRequest, plan_step, warm_up
+from gcs_bridge.execution.base import to_wire
 from gcs_bridge.mavlink import DEFAULT_RATES_HZ, Telemetry, Vehicle, open_vehicle
-from gcs_bridge.missions import plan_to_missions
+from gcs_bridge.missions.legs import plan_to_missions
 from gcs_bridge.mockproc import parse_startup_line, terminate
+from gcs_bridge.replanning.step import StepRequest, plan_step, warm_up
 from planner.model.problem import PlanningProblem
 from planner.model.world import World
 from vehicle_models.fleet import FleetConfig, load_fleet, parse_fleet

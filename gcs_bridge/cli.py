@@ -144,7 +144,7 @@ def _run_plan(
     out.parent.mkdir(parents=True, exist_ok=True)
     result.plan.save(out)
     if plot is not None:
-        from gcs_bridge.plot import plot_plan
+        from gcs_bridge.records.plot import plot_plan
 
         grid = build_sampled_system(problem).grid
         plot.parent.mkdir(parents=True, exist_ok=True)
@@ -311,7 +311,7 @@ def _run_simulate(args: argparse.Namespace, fleet: FleetConfig, console: Console
     args.out.parent.mkdir(parents=True, exist_ok=True)
     result.executed.save(args.out)
     if args.plot is not None:
-        from gcs_bridge.plot import plot_plan
+        from gcs_bridge.records.plot import plot_plan
 
         plot_plan(result.executed, problem.world, args.plot, report=report, fleet=fleet)
     if not args.quiet:

@@ -4,7 +4,7 @@
 
 Vehicles: when the fleet file's vehicles are the built-in mock (`mock.enabled`)
 and no `connections` are given, the bridge starts `sitl-mock` itself
-(`mockproc.py`); otherwise it connects to each vehicle's `connection`
+(`gcs_bridge.mockproc`); otherwise it connects to each vehicle's `connection`
 (ArduPilot SITL instances, real autopilots) or to `connections`.
 
 A run ends when every task site has been seen within the visit radius and
@@ -31,16 +31,15 @@ from typing import Any
 
 from rich.console import Console
 
-from gcs_bridge.execution import ExecutionError, UavExecutor
-from gcs_bridge.hub import Hub
-from gcs_bridge.live import LiveLoop, planning_reserve, warm_up
+from gcs_bridge.execution import ExecutionContext, ExecutionError, UavExecutor, UgvExecutor
 from gcs_bridge.mavlink import LinkEventKind, MavlinkError, Vehicle, open_vehicle
-from gcs_bridge.missions import MissionItem
+from gcs_bridge.missions.legs import MissionItem
 from gcs_bridge.mockproc import MockProcess, MockStartError
-from gcs_bridge.mqtt import MqttPublisher, NullPublisher, Publisher
-from gcs_bridge.records import RecordsDir, RunSummary
-from gcs_bridge.ugv_execution import UgvExecutor
-from gcs_bridge.view import LiveView
+from gcs_bridge.publishing.mqtt import MqttPublisher, NullPublisher, Publisher
+from gcs_bridge.publishing.view import LiveView, ViewSources
+from gcs_bridge.records.files import RecordsDir, RunSummary
+from gcs_bridge.replanning import LiveLoop, planning_reserve, warm_up
+from gcs_bridge.session import LiveState
 from planner.continuous.implementation import simulate
 from planner.continuous.verify import verify
 from planner.model.errors import PlanningError
@@ -138,7 +137,7 @@ class _Run:
         self.frame = LocalFrame(self.fleet.origin.lat, self.fleet.origin.lon, self.fleet.origin.alt)
         self.world = World.from_fleet(self.fleet)
         self.model = PlanningModel.from_fleet(self.fleet, self.world)
-        self.hub: Hub | None = None
+        self.state: LiveState | None = None
         self.loop: LiveLoop | None = None
 
     async def execute(self) -> RunOutcome:
@@ -156,13 +155,13 @@ class _Run:
                 v.id: await stack.enter_async_context(self._open(v.id, connections[v.id]))
                 for v in self.fleet.vehicles
             }
-            hub = Hub(self.fleet, self.world, self.frame, self.speedup, publisher)
-            self.hub = hub
+            state = LiveState(self.fleet, self.world, self.frame, self.speedup, publisher)
+            self.state = state
             publisher.status("connecting")
-            code, reason = await self._fly(hub, vehicles, pool, warm)
+            code, reason = await self._fly(state, vehicles, pool, warm)
             publisher.status({EXIT_OK: "done", EXIT_INTERRUPTED: "interrupted"}.get(code, "error"))
-        summary = self._write_records(hub, reason, code)
-        t = hub.now() if hub.clock.started else None
+        summary = self._write_records(state, reason, code)
+        t = state.telemetry.now() if state.telemetry.clock.started else None
         return RunOutcome(code, reason, t, self.records.path, summary)
 
     async def _vehicles_up(self, stack: contextlib.AsyncExitStack) -> Mapping[str, str]:
@@ -193,23 +192,25 @@ class _Run:
 
     async def _fly(
         self,
-        hub: Hub,
+        state: LiveState,
         vehicles: Mapping[str, Vehicle],
         pool: ProcessPoolExecutor,
         warm: asyncio.Future[bool],
     ) -> tuple[int, str]:
-        background = [asyncio.create_task(c) for c in self._feeds(hub, vehicles)]
+        background = [asyncio.create_task(c) for c in self._feeds(state, vehicles)]
         if not self.opts.quiet:
-            background.append(asyncio.create_task(LiveView(hub, self.console).run()))
+            background.append(
+                asyncio.create_task(LiveView(_view_sources(state), self.console).run())
+            )
         try:
-            await self._first_telemetry(hub)
+            await self._first_telemetry(state)
             await warm
-            loop = self._live_loop(hub, pool)
+            loop = self._live_loop(state, pool)
             self.loop = loop
-            hub.publisher.status("planning")
+            state.publisher.status("planning")
             await loop.first_plan()
-            hub.publisher.status("flying")
-            return await self._supervise(hub, vehicles, loop)
+            state.publisher.status("flying")
+            return await self._supervise(state, vehicles, loop)
         except (
             PlanningError,
             ExecutionError,
@@ -217,14 +218,14 @@ class _Run:
             MavlinkError,
             BrokenProcessPool,
         ) as exc:
-            await self._make_safe(hub, vehicles)
+            await self._make_safe(state, vehicles)
             return EXIT_ERROR, f"error: {exc}"
         finally:
             for task in background:
                 task.cancel()
             await asyncio.gather(*background, return_exceptions=True)
 
-    def _live_loop(self, hub: Hub, pool: ProcessPoolExecutor) -> LiveLoop:
+    def _live_loop(self, state: LiveState, pool: ProcessPoolExecutor) -> LiveLoop:
         settings = self.fleet.planner
         budget = self.opts.budget_s if self.opts.budget_s is not None else settings.compute_budget_s
         step_wall = settings.step_s / self.speedup
@@ -234,7 +235,7 @@ class _Run:
             reserve_fraction=planning_reserve(self.fleet, self.opts.margin_fraction),
         )
         return LiveLoop(
-            hub,
+            state,
             problem,
             pool,
             solvers=settings.solvers,
@@ -244,50 +245,52 @@ class _Run:
             on_adopt=self._record_plan,
         )
 
-    def _feeds(self, hub: Hub, vehicles: Mapping[str, Vehicle]) -> list[Any]:
+    def _feeds(self, state: LiveState, vehicles: Mapping[str, Vehicle]) -> list[Any]:
         async def telemetry(vid: str, vehicle: Vehicle) -> None:
             async for tel in vehicle.telemetry():
-                hub.update(vid, tel)
+                state.update(vid, tel)
 
         async def links(vid: str, vehicle: Vehicle) -> None:
             async for ev in vehicle.link.events():
                 if ev.kind is LinkEventKind.LOST:
-                    hub.link_lost(vid, ev.reason)
+                    state.link_lost(vid, ev.reason)
                 elif ev.kind is LinkEventKind.RESTORED:
-                    hub.link_restored(vid)
+                    state.link_restored(vid)
 
         out = []
         for vid, vehicle in vehicles.items():
             out += [telemetry(vid, vehicle), links(vid, vehicle)]
         return out
 
-    async def _first_telemetry(self, hub: Hub) -> None:
+    async def _first_telemetry(self, state: LiveState) -> None:
         def ready() -> bool:
-            return len(hub.latest) == len(self.fleet.vehicles) and all(
+            return len(state.telemetry.latest) == len(self.fleet.vehicles) and all(
                 t.x is not None and t.time_boot_s is not None and t.battery.energy_j is not None
-                for t in hub.latest.values()
+                for t in state.telemetry.latest.values()
             )
 
         try:
             async with asyncio.timeout(FIRST_TELEMETRY_S):
-                await hub.until(ready)
+                await state.waiter.until(ready)
         except TimeoutError as exc:
-            silent = [v.id for v in self.fleet.vehicles if v.id not in hub.latest] or ["a vehicle"]
+            silent = [v.id for v in self.fleet.vehicles if v.id not in state.telemetry.latest] or [
+                "a vehicle"
+            ]
             raise ExecutionError(
                 f"no telemetry from {', '.join(silent)} within {FIRST_TELEMETRY_S:g} s"
             ) from exc
 
     async def _supervise(
-        self, hub: Hub, vehicles: Mapping[str, Vehicle], loop: LiveLoop
+        self, state: LiveState, vehicles: Mapping[str, Vehicle], loop: LiveLoop
     ) -> tuple[int, str]:
         workers = [asyncio.create_task(loop.run(), name="live-loop")]
         for v in self.fleet.vehicles:
             cls = UavExecutor if v.type == "uav" else UgvExecutor
-            ex = cls(hub, vehicles[v.id], self._record_mission)
+            ex = cls(ExecutionContext.of(state), vehicles[v.id], self._record_mission)
             workers.append(asyncio.create_task(ex.run(), name=f"execute {v.id}"))
-        done = asyncio.create_task(hub.until(hub.mission_done), name="mission-done")
+        done = asyncio.create_task(state.waiter.until(state.mission_done), name="mission-done")
         stopped = asyncio.create_task(self.stop.wait(), name="stop")
-        lost = asyncio.create_task(self._link_watchdog(hub), name="link-watchdog")
+        lost = asyncio.create_task(self._link_watchdog(state), name="link-watchdog")
         waiting = {done, stopped, lost, *workers}
         try:
             finished, _ = await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
@@ -296,11 +299,11 @@ class _Run:
                 task.cancel()
             await asyncio.gather(*waiting, return_exceptions=True)
         if done in finished and not done.cancelled():
-            t = hub.now()
-            await hub.final_samples(CLOSING_SAMPLE_S)
-            hub.event("done", mission_time_s=round(t, 1))
+            t = state.telemetry.now()
+            await state.sampler.final_samples(CLOSING_SAMPLE_S)
+            state.events.event("done", mission_time_s=round(t, 1))
             return EXIT_OK, f"mission complete in {t / 60:.1f} min of mission time"
-        await self._make_safe(hub, vehicles)
+        await self._make_safe(state, vehicles)
         if stopped in finished:
             return EXIT_INTERRUPTED, "interrupted: UAVs in the air told to land, UGVs to hold"
         for task in finished:
@@ -309,29 +312,31 @@ class _Run:
                 return EXIT_ERROR, f"error: {exc}"
         return EXIT_ERROR, "error: a vehicle executor stopped"
 
-    async def _link_watchdog(self, hub: Hub) -> None:
+    async def _link_watchdog(self, state: LiveState) -> None:
         def too_long() -> bool:
-            now = hub.now()
-            return any(now - since > LINK_LOST_LIMIT_S for since in hub.lost_since.values())
+            now = state.telemetry.now()
+            return any(
+                now - since > LINK_LOST_LIMIT_S for since in state.telemetry.lost_since.values()
+            )
 
-        await hub.until(too_long)
-        vid = next(iter(hub.lost_since))
+        await state.waiter.until(too_long)
+        vid = next(iter(state.telemetry.lost_since))
         raise ExecutionError(f"{vid}: link lost for more than {LINK_LOST_LIMIT_S:g} s")
 
-    async def _make_safe(self, hub: Hub, vehicles: Mapping[str, Vehicle]) -> None:
+    async def _make_safe(self, state: LiveState, vehicles: Mapping[str, Vehicle]) -> None:
         """UAVs in the air land where they are; UGVs hold. Best effort, bounded."""
 
         async def safe(vid: str, vehicle: Vehicle) -> None:
-            tel = hub.latest.get(vid)
+            tel = state.telemetry.latest.get(vid)
             try:
                 async with asyncio.timeout(10.0):
                     if self.fleet.vehicle(vid).type == "ugv":
                         await vehicle.hold()
-                    elif tel is not None and hub.airborne(vid) and tel.lat is not None:
+                    elif tel is not None and state.telemetry.airborne(vid) and tel.lat is not None:
                         await vehicle.land_at(tel.lat, tel.lon or 0.0)
                     else:
                         return
-                hub.event("made_safe", vehicle=vid)
+                state.events.event("made_safe", vehicle=vid)
             except (MavlinkError, TimeoutError) as exc:
                 log.warning("%s: could not make it safe: %s", vid, exc)
 
@@ -340,7 +345,7 @@ class _Run:
     # Records ----------------------------------------------------------------------------
 
     def _record_mission(self, vid: str, items: tuple[MissionItem, ...] | list[MissionItem]) -> None:
-        tel = self.hub.latest.get(vid) if self.hub else None
+        tel = self.state.telemetry.latest.get(vid) if self.state else None
         lat = tel.lat if tel is not None and tel.lat is not None else self.fleet.origin.lat
         lon = tel.lon if tel is not None and tel.lon is not None else self.fleet.origin.lon
         self.records.write_mission(vid, items, (lat, lon, self.fleet.origin.alt))
@@ -351,19 +356,19 @@ class _Run:
         except OSError as exc:  # a full disk must not stop the flight
             log.warning("could not save plan v%d: %s", version, exc)
 
-    def _write_records(self, hub: Hub, reason: str, code: int) -> dict[str, Any] | None:
-        if not any(hub.recorder.samples(v.id) for v in self.fleet.vehicles):
+    def _write_records(self, state: LiveState, reason: str, code: int) -> dict[str, Any] | None:
+        if not any(state.recorder.samples(v.id) for v in self.fleet.vehicles):
             self.records.write_summary({"exit_reason": reason, "exit_code": code})
             return None
-        executed = hub.recorder.to_plan(self.fleet.scenario, self.world.task_sites)
+        executed = state.recorder.to_plan(self.fleet.scenario, self.world.task_sites)
         # Rule 5 of the plan format: the coverage time of the record's own implementation (the
         # first sample inside a visit radius comes up to a sample interval after the crossing).
         coverage = simulate(executed, self.model).coverage_time_s
         executed = replace(executed, coverage_time_s=coverage)
         report = verify(executed, self.model)
-        c = hub.counters
+        c = state.counters
         summary = RunSummary.of(
-            hub.recorder,
+            state.recorder,
             executed,
             replans=c.replans,
             uploads=c.uploads,
@@ -383,3 +388,15 @@ class _Run:
         )
         self.records.finish(executed, summary, self.world, self.fleet)
         return summary.to_json()
+
+
+def _view_sources(state: LiveState) -> ViewSources:
+    return ViewSources(
+        fleet=state.fleet,
+        telemetry=state.telemetry,
+        sites=state.sites,
+        activity=state.activity,
+        plans=state.plans,
+        counters=state.counters,
+        events=state.events,
+    )

@@ -3,7 +3,9 @@
 `vehicle_models` (physics, the fleet file) imports nothing of ours; `planner`
 builds on it alone and is layered inside (model → continuous → discrete →
 solvers → anytime); `sitl_mock` uses `vehicle_models` only; `gcs_bridge` sits
-on top. Imports inside functions count as much as those at the top.
+on top, layered too (its MAVLink layer at the bottom, the live replanning loop at
+the top, the runner and the CLI above every layer). Imports inside functions count
+as much as those at the top.
 """
 
 from __future__ import annotations
@@ -30,6 +32,16 @@ ALLOWED = {
 # those below it. A module outside every layer (the package's __init__) may import all.
 LAYERS = {
     "planner": ("model", "continuous", "discrete", "solvers", "anytime"),
+    "gcs_bridge": (
+        "mavlink",
+        "missions",
+        "state",
+        "records",
+        "publishing",
+        "session",
+        "execution",
+        "replanning",
+    ),
 }
 
 
@@ -97,6 +109,8 @@ def test_every_import_points_down() -> None:
         ("vehicle_models/x.py", "from planner.model.plan import Plan\n", "may not import"),
         ("sitl_mock/x.py", "import gcs_bridge.cli\n", "may not import"),
         ("planner/x.py", "from gcs_bridge.mavlink import Vehicle\n", "may not import"),
+        ("gcs_bridge/mavlink/x.py", "from gcs_bridge.session import LiveState\n", "lower layer"),
+        ("gcs_bridge/state/x.py", "from gcs_bridge import runner\n", "package's top"),
     ],
 )
 def test_the_check_finds_an_upward_import(

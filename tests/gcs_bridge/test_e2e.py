@@ -156,10 +156,10 @@ async def test_link_cut_is_reported_replanned_and_survived(tmp_path: Path, caplo
     fleet = load_fleet(FLEET)
     cut = (900.0, 930.0)  # mock world time: uav1 is out on its first leg
     faults = {"uav1": FaultConfig(link_cut=cut)}
-    caplog.set_level(logging.INFO, logger="gcs_bridge.hub")
+    caplog.set_level(logging.INFO, logger="gcs_bridge.state.events")
     outcome = await fly_in_process(FLEET, tmp_path / "run", speedup=25.0, faults=faults)
     assert outcome.code == 0, outcome.reason
-    events = [r.getMessage() for r in caplog.records if r.name == "gcs_bridge.hub"]
+    events = [r.getMessage() for r in caplog.records if r.name == "gcs_bridge.state.events"]
     lost = next(i for i, e in enumerate(events) if e.startswith("link_lost vehicle=uav1"))
     back = next(i for i, e in enumerate(events) if e.startswith("link_restored vehicle=uav1"))
     assert lost < back
@@ -193,7 +193,7 @@ async def test_ctrl_c_lands_and_writes_records(tmp_path: Path):
     async def until_takeoff() -> None:
         while line := (await proc.stderr.readline()).decode():  # type: ignore[union-attr]
             seen.append(line)
-            if line.startswith("INFO gcs_bridge.hub: takeoff"):
+            if line.startswith("INFO gcs_bridge.state.events: takeoff"):
                 return
         raise AssertionError("the bridge ended before a take-off: " + "".join(seen[-20:]))
 
