@@ -72,16 +72,25 @@ class _Model(BaseModel):
 class Origin(_Model):
     """Geodetic origin of the local ENU frame (x east, y north, metres)."""
 
-    lat: Annotated[float, Field(ge=-90, le=90)]
-    lon: Annotated[float, Field(ge=-180, le=180)]
-    alt: Coordinate = 0.0
+    lat: Annotated[float, Field(ge=-90, le=90)] = Field(
+        description="Latitude of the origin, degrees (WGS84)."
+    )
+    lon: Annotated[float, Field(ge=-180, le=180)] = Field(
+        description="Longitude of the origin, degrees (WGS84)."
+    )
+    alt: Coordinate = Field(
+        default=0.0,
+        description="Altitude of the origin, m: local heights (z up) are measured from it.",
+    )
 
 
 class Bounds(_Model):
-    x_min: Coordinate = 0.0
-    x_max: Coordinate
-    y_min: Coordinate = 0.0
-    y_max: Coordinate
+    """The map: the box in local metres that every vehicle stays in."""
+
+    x_min: Coordinate = Field(default=0.0, description="West edge of the map, m.")
+    x_max: Coordinate = Field(description="East edge of the map, m; must exceed `x_min`.")
+    y_min: Coordinate = Field(default=0.0, description="South edge of the map, m.")
+    y_max: Coordinate = Field(description="North edge of the map, m; must exceed `y_min`.")
 
     @model_validator(mode="after")
     def _ordered(self) -> Bounds:
@@ -93,43 +102,101 @@ class Bounds(_Model):
 class Road(_Model):
     """A road polyline in local metres; the UGV moves on roads only."""
 
-    id: Ident
-    points: Annotated[list[tuple[Coordinate, Coordinate]], Field(min_length=2)]
+    id: Ident = Field(
+        description="The road's id; task sites sampled along it are named after it "
+        "(`A00`, `A01`, ...)."
+    )
+    points: Annotated[list[tuple[Coordinate, Coordinate]], Field(min_length=2)] = Field(
+        description="The polyline's vertices as `[x, y]` in metres; roads meet where "
+        "vertices of theirs lie within 1 m of each other."
+    )
 
 
 class Depot(_Model):
-    id: Ident
-    x: Coordinate
-    y: Coordinate
-    charges_uavs: bool = True
-    uav_pads: Annotated[int, Field(ge=0)] | None = None  # None: as many as needed
-    ugv_swap: bool = True
+    """A depot: pads where UAVs land (and charge), and where vehicles may start."""
+
+    id: Ident = Field(
+        description="The depot's id, unique; a vehicle's `start` and a plan's dock `host` name it."
+    )
+    x: Coordinate = Field(description="East of the origin, m.")
+    y: Coordinate = Field(description="North of the origin, m.")
+    charges_uavs: bool = Field(
+        default=True,
+        description="Whether a UAV docked here charges; if not, it can only land and wait.",
+    )
+    uav_pads: Annotated[int, Field(ge=0)] | None = Field(
+        default=None,
+        description="How many UAVs may be docked here at once; null: as many as need to.",
+    )
+    ugv_swap: bool = Field(
+        default=True,
+        description="Whether UGVs swap batteries here, as in the paper; nothing reads it yet "
+        "(no planner, check or mock models a swap).",
+    )
 
 
 class TaskSite(_Model):
-    id: Ident
-    x: Coordinate
-    y: Coordinate
+    """A task site: some vehicle must pass within `rules.visit_radius_m` of it."""
+
+    id: Ident = Field(description="The site's id, unique.")
+    x: Coordinate = Field(description="East of the origin, m.")
+    y: Coordinate = Field(description="North of the origin, m.")
 
 
 class Position(_Model):
-    x: Coordinate
-    y: Coordinate
+    """A start position in local metres, instead of a depot id."""
+
+    x: Coordinate = Field(description="East of the origin, m.")
+    y: Coordinate = Field(description="North of the origin, m.")
 
 
 class Vehicle(_Model):
     """One vehicle of the fleet; `start` is a depot id or a position."""
 
-    id: Ident
-    type: Literal["uav", "ugv"]
-    start: Ident | Position
-    battery_j: PositiveFloat
-    initial_energy_j: NonNegFloat | None = None
-    max_speed_mps: PositiveFloat
-    pads: Annotated[int, Field(ge=0, le=16)] = 0
-    connection: ConnectionString | None = None
-    system_id: Annotated[int, Field(ge=1, le=254)] | None = None
-    cruise_alt_m: PositiveFloat = 30.0
+    id: Ident = Field(
+        description="The vehicle's id, unique; plan files, missions and records name the "
+        "vehicle by it."
+    )
+    type: Literal["uav", "ugv"] = Field(
+        description="`uav`: flies, and docks on depots and UGVs (ArduCopter in the mock); "
+        "`ugv`: drives on the roads and carries pads (ArduRover in the mock)."
+    )
+    start: Ident | Position = Field(
+        description="Where the vehicle starts: a depot id (a UAV starts on its pad) or "
+        "`{x, y}` in metres (a UAV starts landed there)."
+    )
+    battery_j: PositiveFloat = Field(
+        description="Battery capacity, J; a UAV's charging curve scales with it (its knee "
+        "at 270.4/287.7 of it)."
+    )
+    initial_energy_j: NonNegFloat | None = Field(
+        default=None,
+        description="Energy at the start, J, at most `battery_j`; null: a full battery.",
+    )
+    max_speed_mps: PositiveFloat = Field(
+        description="Top speed, m/s; no segment of a plan may be faster."
+    )
+    pads: Annotated[int, Field(ge=0, le=16)] = Field(
+        default=0,
+        description="Charging pads a UGV carries: how many UAVs may dock on it at once "
+        "(a UAV has none).",
+    )
+    connection: ConnectionString | None = Field(
+        default=None,
+        description="MAVLink connection string from the ground station's side "
+        "(`tcp:HOST:PORT`, `udpin:HOST:PORT`, `udpout:HOST:PORT`, `serial:DEVICE:BAUD`; "
+        "`udp:` means `udpout:`), checked at load; null: "
+        "`tcp:127.0.0.1:` port 5760 + 10 × the vehicle's index, as for ArduPilot SITL.",
+    )
+    system_id: Annotated[int, Field(ge=1, le=254)] | None = Field(
+        default=None,
+        description="MAVLink system id, unique; null: the vehicle's index in `vehicles` plus 1.",
+    )
+    cruise_alt_m: PositiveFloat = Field(
+        default=30.0,
+        description="Altitude of a UAV's take-off and waypoints, m above its home "
+        "(MAV_FRAME_GLOBAL_RELATIVE_ALT).",
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> Vehicle:
@@ -145,59 +212,181 @@ class Vehicle(_Model):
 
 
 class Rules(_Model):
-    """Scenario rules beyond the paper's model (the defaults are the paper's)."""
+    """Scenario rules beyond the paper's model (the defaults are the paper's).
 
-    off_pad_landing: bool = True
-    landing_time_s: NonNegFloat = 0.0
-    landing_energy_j: NonNegFloat = 0.0
-    takeoff_time_s: NonNegFloat = 0.0
-    takeoff_energy_j: NonNegFloat = 0.0
-    ugv_charge_efficiency: Annotated[float, Field(ge=1.0, le=10.0)] = 1.0
-    ugv_max_speed_docking_mps: PositiveFloat | None = None
-    ugv_max_speed_charging_mps: PositiveFloat | None = None
-    single_pad_operations: bool = False
-    dock_radius_m: PositiveFloat = 30.0
-    visit_radius_m: PositiveFloat = 50.0
-    road_tolerance_m: PositiveFloat = 10.0
+    They are the ground rules of the plan file format (docs/plan-format.md), and set the
+    radii and the tolerance its feasibility check uses.
+    """
+
+    off_pad_landing: bool = Field(
+        default=True,
+        description="Whether a UAV may land away from any pad to wait (plan mode `landed`, "
+        "0 W); if not, a waiting UAV hovers.",
+    )
+    landing_time_s: NonNegFloat = Field(
+        default=0.0,
+        description="Duration of a landing, s: a ground stay entered from the air starts "
+        "with one, and it does not charge.",
+    )
+    landing_energy_j: NonNegFloat = Field(
+        default=0.0, description="Energy a landing costs, J, paid when it starts."
+    )
+    takeoff_time_s: NonNegFloat = Field(
+        default=0.0,
+        description="Duration of a take-off, s: a ground stay followed by flight ends with "
+        "one, and it does not charge.",
+    )
+    takeoff_energy_j: NonNegFloat = Field(
+        default=0.0, description="Energy a take-off costs, J, paid when it starts."
+    )
+    ugv_charge_efficiency: Annotated[float, Field(ge=1.0, le=10.0)] = Field(
+        default=1.0, description="Joules a UGV spends per joule it delivers to a docked UAV."
+    )
+    ugv_max_speed_docking_mps: PositiveFloat | None = Field(
+        default=None,
+        description="Top speed of a UGV while a UAV lands on it or takes off from it, m/s; "
+        "null: no limit.",
+    )
+    ugv_max_speed_charging_mps: PositiveFloat | None = Field(
+        default=None,
+        description="A UAV on a UGV charges only while the UGV is no faster than this, m/s; "
+        "null: at any speed.",
+    )
+    single_pad_operations: bool = Field(
+        default=False,
+        description="Whether at most one UAV at a time lands on or takes off from each depot "
+        "or UGV.",
+    )
+    dock_radius_m: PositiveFloat = Field(
+        default=30.0,
+        description="How close a UAV must be to a depot or UGV to dock on it or end there, m.",
+    )
+    visit_radius_m: PositiveFloat = Field(
+        default=50.0, description="How close a vehicle must come to a task site to visit it, m."
+    )
+    road_tolerance_m: PositiveFloat = Field(
+        default=10.0, description="How far from the road network a UGV may be, m."
+    )
 
 
 class PlannerSettings(_Model):
-    time_step_s: PositiveFloat = 300.0  # gamma_d
-    road_spacing_m: PositiveFloat = 1200.0
-    grid_spacing_m: PositiveFloat = 1500.0
-    uav_energy_levels: Annotated[int, Field(ge=10, le=100_000)] = 100
-    ugv_energy_levels: Annotated[int, Field(ge=10, le=100_000)] = 1000
-    compute_budget_s: PositiveFloat = 60.0
-    step_s: PositiveFloat = 300.0  # gamma_step of the shrinking-horizon execution
-    reserve_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.0
-    max_horizon_steps: Annotated[int, Field(ge=1, le=500)] = 60
-    solvers: Annotated[list[str], Field(min_length=1)] = ["tdo"]
+    """The planner: the sampled system S_d (paper, Section VI-B) and Algorithms 1 and 2."""
+
+    time_step_s: PositiveFloat = Field(
+        default=300.0, description="γ_d, the time step of the sampled system S_d, s."
+    )
+    road_spacing_m: PositiveFloat = Field(
+        default=1200.0,
+        description="Greatest spacing of the road points P_g along the roads, m; also of the "
+        "task sites when `task_sites` is null.",
+    )
+    grid_spacing_m: PositiveFloat = Field(
+        default=1500.0, description="Spacing of the triangular grid of UAV points P_a, m."
+    )
+    uav_energy_levels: Annotated[int, Field(ge=10, le=100_000)] = Field(
+        default=100, description="Number of discrete energy levels of a UAV battery in S_d."
+    )
+    ugv_energy_levels: Annotated[int, Field(ge=10, le=100_000)] = Field(
+        default=1000, description="Number of discrete energy levels of a UGV battery in S_d."
+    )
+    compute_budget_s: PositiveFloat = Field(
+        default=60.0,
+        description="Compute budget of one run of the solver chain, s (`gcs-bridge plan`, "
+        "each step of `simulate`, the live bridge's first plan; live replans get at most "
+        "30 % of a step's wall time); `--budget` overrides it.",
+    )
+    step_s: PositiveFloat = Field(
+        default=300.0,
+        description="γ_step, the step of the shrinking-horizon execution (Algorithm 2), s: "
+        "the mission time between replans; `simulate --step` overrides it.",
+    )
+    reserve_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] = Field(
+        default=0.0,
+        description="Fraction of its `battery_j` every vehicle keeps: no plan lets its "
+        "energy fall below it (the live bridge plans with a margin of 0.12 on top).",
+    )
+    max_horizon_steps: Annotated[int, Field(ge=1, le=500)] = Field(
+        default=60,
+        description="Longest horizon, in steps of `time_step_s`, that the discrete solvers "
+        "(`tdo`, `greedy`) search.",
+    )
+    solvers: Annotated[list[str], Field(min_length=1)] = Field(
+        default=["tdo"],
+        description="Algorithm 1's solver chain, run in this order under one budget, each "
+        "keeping the best plan so far: any of `tdo`, `retime`, `ao`, `greedy`, `sortie`; "
+        "`--solvers` overrides it.",
+    )
 
 
 class MockSettings(_Model):
-    """`enabled`: the vehicles are the built-in `sitl-mock`, started by the bridge."""
+    """The built-in MAVLink mock vehicles (`sitl-mock`)."""
 
-    enabled: bool = True
-    speedup: PositiveFloat = 1.0
+    enabled: bool = Field(
+        default=True,
+        description="Whether the vehicles are the built-in mock, which the bridge starts "
+        "itself; if not, the bridge connects to each vehicle's `connection`.",
+    )
+    speedup: PositiveFloat = Field(
+        default=1.0,
+        description="Vehicle seconds per wall-clock second, of the mock and as the bridge "
+        "expects of the vehicles; unset, the bridge runs its mock at 20 and `sitl-mock` "
+        "runs at 1; `--speedup` overrides it.",
+    )
 
 
 class MqttSettings(_Model):
-    url: str | None = None
-    prefix: str = "gcs-bridge"
+    """MQTT publishing of the live bridge (topics and payloads: docs/mqtt.md)."""
+
+    url: str | None = Field(
+        default=None,
+        description="The broker, `mqtt://[user[:password]@]HOST[:PORT]` (port 1883 by "
+        "default); null: no MQTT; `--mqtt` overrides it.",
+    )
+    prefix: str = Field(
+        default="gcs-bridge", description="The prefix of every topic the bridge publishes."
+    )
 
 
 class FleetConfig(_Model):
-    scenario: Ident
-    origin: Origin
-    map: Bounds
-    roads: Annotated[list[Road], Field(min_length=1)]
-    depots: list[Depot] = []
-    vehicles: Annotated[list[Vehicle], Field(min_length=1)]
-    task_sites: list[TaskSite] | None = None  # None: the roads sampled at road_spacing_m
-    rules: Rules = Rules()
-    planner: PlannerSettings = PlannerSettings()
-    mock: MockSettings = MockSettings()
-    mqtt: MqttSettings = MqttSettings()
+    """A fleet file: the world, the vehicles, the rules, and the planner, mock and MQTT settings."""
+
+    scenario: Ident = Field(
+        description="The scenario's name, written into every plan file's `scenario`."
+    )
+    origin: Origin = Field(
+        description="The geodetic origin of the local frame that every `x`/`y` here is in."
+    )
+    map: Bounds = Field(
+        description="The box the vehicles operate in; every breakpoint of a plan lies in it."
+    )
+    roads: Annotated[list[Road], Field(min_length=1)] = Field(
+        description="The road network the UGVs drive on."
+    )
+    depots: list[Depot] = Field(
+        default=[], description="The depots, where UAVs land and charge and vehicles may start."
+    )
+    vehicles: Annotated[list[Vehicle], Field(min_length=1)] = Field(
+        description="The fleet; the order sets each vehicle's default system id and connection."
+    )
+    task_sites: list[TaskSite] | None = Field(
+        default=None,
+        description="The task sites to visit; null: every road sampled at most "
+        "`planner.road_spacing_m` apart, ends included.",
+    )
+    rules: Rules = Field(
+        default=Rules(),
+        description="The ground rules and the radii and tolerance of the feasibility check.",
+    )
+    planner: PlannerSettings = Field(
+        default=PlannerSettings(),
+        description="The planner's sampled system, solver chain, budgets and energy reserve.",
+    )
+    mock: MockSettings = Field(
+        default=MockSettings(), description="The built-in mock vehicles the bridge can start."
+    )
+    mqtt: MqttSettings = Field(
+        default=MqttSettings(), description="Where the live bridge publishes its run over MQTT."
+    )
 
     @field_validator("vehicles")
     @classmethod
