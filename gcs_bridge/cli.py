@@ -27,6 +27,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from gcs_bridge.sitl import cli as sitl_cli
 from planner.anytime.iterative import IterativeResult, iterative_plan
 from planner.continuous.verify import VerificationReport, verify
 from planner.discrete.system import build_sampled_system
@@ -91,6 +92,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, required=True, help="executed implementation (JSON)")
     sim.add_argument("--plot", type=Path, default=None, help="also draw it to this PNG")
     sim.add_argument("--quiet", action="store_true", help="print only errors")
+    sitl_cli.add_subcommand(sub)
     return ap
 
 
@@ -189,6 +191,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.WARNING if args.quiet else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    if args.command == "sitl":
+        return sitl_cli.run(args)
     console = Console(stderr=False)
     err = Console(stderr=True)
     fleet = _load(args.fleet, err)
