@@ -22,7 +22,7 @@ import asyncio
 import contextlib
 import logging
 import multiprocessing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
@@ -344,7 +344,7 @@ class _Run:
 
     # Records ----------------------------------------------------------------------------
 
-    def _record_mission(self, vid: str, items: tuple[MissionItem, ...] | list[MissionItem]) -> None:
+    def _record_mission(self, vid: str, items: Sequence[MissionItem]) -> None:
         tel = self.state.telemetry.latest.get(vid) if self.state else None
         lat = tel.lat if tel is not None and tel.lat is not None else self.fleet.origin.lat
         lon = tel.lon if tel is not None and tel.lon is not None else self.fleet.origin.lon

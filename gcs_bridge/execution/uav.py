@@ -39,6 +39,7 @@ flight or on the ground.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Sequence
@@ -245,7 +246,7 @@ class UavExecutor(VehicleExecutor):
     async def _fly(self, leg: Leg) -> Leg:
         """Fly `leg` to its landing; the leg flown last (a new plan may have replaced it)."""
         while True:
-            await self.until(lambda leg=leg: self._leg_event(leg))
+            await self.until(functools.partial(self._leg_event, leg))
             if not self.telemetry.airborne(self.id):
                 break
             if self._new_plan() is not None:

@@ -23,16 +23,21 @@ Message: TypeAlias = Any
 T = TypeVar("T")
 
 
+class _End:
+    """The marker that ends a feed."""
+
+
+_END = _End()
+
+
 class Feed(Generic[T]):
     """A bounded queue for one consumer; when full, the oldest item goes."""
 
-    _END = object()
-
     def __init__(self, maxsize: int) -> None:
-        self._queue: asyncio.Queue[object] = asyncio.Queue(maxsize)
+        self._queue: asyncio.Queue[T | _End] = asyncio.Queue(maxsize)
         self.dropped = 0
 
-    def put(self, item: object) -> None:
+    def put(self, item: T | _End) -> None:
         if self._queue.full():
             self._queue.get_nowait()
             self.dropped += 1
@@ -41,14 +46,14 @@ class Feed(Generic[T]):
         self._queue.put_nowait(item)
 
     def end(self) -> None:
-        self.put(self._END)
+        self.put(_END)
 
     async def __aiter__(self) -> AsyncIterator[T]:
         while True:
             item = await self._queue.get()
-            if item is self._END:
+            if isinstance(item, _End):
                 return
-            yield item  # type: ignore[misc]
+            yield item
 
 
 class Replies:

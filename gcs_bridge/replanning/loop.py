@@ -147,9 +147,11 @@ class LiveLoop:
         state, step = self.state, 1
         next_t = self.step_s
         while True:
-            await state.waiter.until(
-                lambda t=next_t: state.telemetry.now() >= t or state.plans.replan_requested
-            )
+
+            def due(t: float = next_t) -> bool:
+                return state.telemetry.now() >= t or state.plans.replan_requested
+
+            await state.waiter.until(due)
             state.plans.take_request()
             if state.telemetry.lost:
                 state.plans.status = (
