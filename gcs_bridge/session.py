@@ -62,7 +62,7 @@ class LiveState:
     def __post_init__(self) -> None:
         self.model = PlanningModel.from_fleet(self.fleet, self.world)  # the file's reserve
         self.waiter = Waiter(self.speedup)
-        self.telemetry = FleetTelemetry(self.fleet, self.waiter)
+        self.telemetry = FleetTelemetry(self.model, self.waiter)
         self.pads = PadSchedule(self.telemetry, self.world, self.fleet.rules.landing_time_s)
         self.plans = PlanBoard(self.waiter)
         self.rendezvous = RendezvousBoard(self.telemetry, self.waiter)

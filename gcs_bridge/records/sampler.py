@@ -99,7 +99,7 @@ class RecordSampler:
         last site can be reached between two 1-Hz samples). Gives up after `timeout_s`
         vehicle seconds."""
         tm = self.telemetry
-        self._closing = {v.id for v in tm.fleet.vehicles if v.id not in tm.lost}
+        self._closing = {a.id for a in tm.model.agents if a.id not in tm.lost}
         try:
             await self.waiter.until(lambda: not self._closing, timeout_s)
         except TimeoutError:

@@ -38,7 +38,7 @@ class PadSchedule:
         if tm.now() < self._busy.get(host, -math.inf):
             return False
         hx, hy = self._host_xy(host)
-        for v in tm.fleet.uavs:
+        for v in tm.model.uavs:
             tel = tm.latest.get(v.id)
             if v.id == for_uav or tel is None or tel.x is None or tel.y is None:
                 continue

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from gcs_bridge.mavlink import LandedState, Telemetry
-from vehicle_models.fleet import FleetConfig
+from planner.model.problem import PlanningModel
 
 __all__ = ["MOVING_MPS", "ModeHint", "Placement", "is_airborne", "mode_hint", "place_of"]
 
@@ -44,7 +44,7 @@ class Placement:
 
 
 def place_of(
-    fleet: FleetConfig,
+    model: PlanningModel,
     tel: Telemetry,
     latest: Mapping[str, Telemetry],
     *,
@@ -53,33 +53,31 @@ def place_of(
     """A UAV's placement from its telemetry and the UGVs' positions, by proximity.
 
     On the ground its host is what the mock's world (and a deck) seats it on: the
-    nearest depot (charging or not) or UGV within the dock radius, and no UGV that
-    drives faster than the rules' docking speed limit. Hosts within `TIE_M` of the
-    nearest are a tie (telemetry rounds positions to 1 cm, GPS is noisier): `prefer`
-    (the pad the bridge landed it on) wins a tie, then a depot, so a UAV standing on a
-    depot where a UGV also stands is on the depot's pad, as the mock seats it at the
-    start. Only meaningful at a touchdown or at the start: a UAV on the ground does not
-    change host when a UGV drives past (`FleetTelemetry` keeps the host decided at
-    touchdown).
+    nearest depot (charging or not: `World.depot_at`) or UGV within the dock radius, and
+    no UGV that drives faster than the rules' docking speed limit. Hosts within `TIE_M`
+    of the nearest are a tie (telemetry rounds positions to 1 cm, GPS is noisier):
+    `prefer` (the pad the bridge landed it on) wins a tie, then a depot, so a UAV
+    standing on a depot where a UGV also stands is on the depot's pad, as the mock seats
+    it at the start. Only meaningful at a touchdown or at the start: a UAV on the ground
+    does not change host when a UGV drives past (`FleetTelemetry` keeps the host decided
+    at touchdown).
     """
     if is_airborne(tel) or tel.x is None or tel.y is None:
         return Placement(True, None, None)
-    rules = fleet.rules
+    world, limit = model.world, model.rules.ugv_max_speed_docking_mps
     here = (tel.x, tel.y)
     near: list[tuple[float, int, str, str]] = []  # (distance, depot first on a tie, id, kind)
-    for d in fleet.depots:
-        dist = math.dist(here, (d.x, d.y))
-        if dist <= rules.dock_radius_m:  # a depot that does not charge still has pads
-            near.append((dist, 0, d.id, "depot"))
-    for ugv in fleet.ugvs:
+    depot = world.depot_at(*here)
+    if depot is not None:
+        near.append((math.dist(here, (depot.x, depot.y)), 0, depot.id, "depot"))
+    for ugv in model.ugvs:
         u = latest.get(ugv.id)
         if u is None or u.x is None or u.y is None:
             continue
-        limit = rules.ugv_max_speed_docking_mps
         if limit is not None and (u.ground_speed_mps or 0.0) > limit:
             continue
         dist = math.dist(here, (u.x, u.y))
-        if dist <= rules.dock_radius_m:
+        if dist <= world.dock_radius_m:
             near.append((dist, 1, ugv.id, "ugv"))
     if not near:
         return Placement(False, None, None)

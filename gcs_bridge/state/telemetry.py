@@ -14,8 +14,8 @@ from gcs_bridge.mavlink import Telemetry
 from gcs_bridge.state.clock import MissionClock
 from gcs_bridge.state.placement import MOVING_MPS, Placement, is_airborne, place_of
 from gcs_bridge.state.waiting import Waiter
+from planner.model.problem import PlanningModel
 from planner.model.transition import SystemState, VehicleState
-from vehicle_models.fleet import FleetConfig
 
 __all__ = ["FleetTelemetry"]
 
@@ -23,12 +23,12 @@ __all__ = ["FleetTelemetry"]
 class FleetTelemetry:
     """Latest telemetry of every vehicle, the mission clock, the pad each UAV is on, links."""
 
-    def __init__(self, fleet: FleetConfig, waiter: Waiter) -> None:
-        self.fleet = fleet
+    def __init__(self, model: PlanningModel, waiter: Waiter) -> None:
+        self.model = model
         self.waiter = waiter
         self.latest: dict[str, Telemetry] = {}
         self.clock = MissionClock()
-        self.types = {v.id: v.type for v in fleet.vehicles}
+        self.types = {a.id: a.type for a in model.agents}
         self.hosts: dict[str, str | None] = {}  # UAV on the ground -> the pad decided at touchdown
         self.lost: set[str] = set()
         self.lost_since: dict[str, float] = {}
@@ -50,11 +50,11 @@ class FleetTelemetry:
             host = self.hosts[vehicle_id]
             kind = None if host is None else ("ugv" if self.types.get(host) == "ugv" else "depot")
             return Placement(False, host, kind)
-        return place_of(self.fleet, tel, self.latest)
+        return place_of(self.model, tel, self.latest)
 
     def settle(self, vehicle_id: str, prefer: str | None = None) -> Placement:
         """A UAV touched down (or stands at the start): decide and keep its pad."""
-        place = place_of(self.fleet, self.latest[vehicle_id], self.latest, prefer=prefer)
+        place = place_of(self.model, self.latest[vehicle_id], self.latest, prefer=prefer)
         self.hosts[vehicle_id] = place.host
         return place
 
@@ -62,7 +62,7 @@ class FleetTelemetry:
         self.hosts.pop(vehicle_id, None)
 
     def placements(self) -> dict[str, Placement]:
-        return {v.id: self.placement(v.id) for v in self.fleet.uavs}
+        return {a.id: self.placement(a.id) for a in self.model.uavs}
 
     def airborne(self, vehicle_id: str) -> bool:
         return is_airborne(self.latest[vehicle_id])
@@ -98,11 +98,11 @@ class FleetTelemetry:
         """
         places = self.placements()
         states = []
-        for v in self.fleet.vehicles:
+        for v in self.model.agents:
             tel = self.latest[v.id]
             if tel.x is None or tel.y is None:
                 raise ValueError(f"{v.id}: no position reported yet")
-            energy = min(v.battery_j, max(0.0, tel.battery.energy_j or 0.0))
+            energy = min(v.capacity_j, max(0.0, tel.battery.energy_j or 0.0))
             x, y = tel.x, tel.y
             if v.type == "ugv":
                 docked = sum(1 for p in places.values() if p.host == v.id)

@@ -32,6 +32,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal
 
+from planner.model.geometry import circle_entry, inside
 from planner.model.plan import Mode, Plan, TaskSitePoint, VehiclePlan
 from planner.model.problem import PlanningModel, UavAgent
 from planner.model.transition import SystemState, VehicleState
@@ -478,7 +479,7 @@ class Simulation:
                 if t is not None:
                     yield t
             end = self._plans[vid].timeline[-1]
-            if math.dist((end.x, end.y), (site.x, site.y)) <= r + 1e-9:
+            if inside((end.x, end.y), (site.x, site.y), r):
                 yield end.t
 
 
@@ -488,22 +489,9 @@ def simulate(plan: Plan, model: PlanningModel) -> Simulation:
 
 
 def first_within(seg: Segment, c: XY, radius: float) -> float | None:
-    """The first time on a straight constant-speed segment at distance <= radius from c.
-
-    |p0 + s d - c|^2 = r^2 is a quadratic in s in [0, 1]; its smaller root is the entry.
-    """
-    fx, fy = seg.p0[0] - c[0], seg.p0[1] - c[1]
-    dx, dy = seg.p1[0] - seg.p0[0], seg.p1[1] - seg.p0[1]
-    a, b, cc = dx * dx + dy * dy, 2.0 * (fx * dx + fy * dy), fx * fx + fy * fy - radius * radius
-    if cc <= 1e-9:
-        return seg.t0
-    disc = b * b - 4.0 * a * cc
-    if a == 0.0 or disc < 0.0:
-        return None
-    s = (-b - math.sqrt(disc)) / (2.0 * a)
-    if not 0.0 <= s <= 1.0:
-        return None
-    return seg.t0 + s * seg.duration
+    """The first time on a straight constant-speed segment within `radius` of c, or None."""
+    s = circle_entry(c, seg.p0, seg.p1, radius)
+    return None if s is None else seg.t0 + s * seg.duration
 
 
 def segments_of(vp: VehiclePlan) -> tuple[Segment, ...]:

@@ -181,7 +181,10 @@ class World:
         raise KeyError(depot_id)
 
     def depot_at(self, x: float, y: float) -> Depot | None:
+        """The nearest depot within the dock radius of (x, y): the pad a UAV there stands on."""
+        best: tuple[float, Depot] | None = None
         for d in self.depots:
-            if math.dist((d.x, d.y), (x, y)) <= self.dock_radius_m:
-                return d
-        return None
+            dist = math.dist((d.x, d.y), (x, y))
+            if dist <= self.dock_radius_m and (best is None or dist < best[0]):
+                best = (dist, d)
+        return None if best is None else best[1]

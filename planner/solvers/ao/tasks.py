@@ -18,6 +18,7 @@ from planner.continuous.implementation import (
     segments_of,
     simulate,
 )
+from planner.model.geometry import segment_distance
 from planner.model.plan import Breakpoint, Plan, TaskSitePoint, VehiclePlan
 from planner.model.problem import PlanningProblem
 from planner.solvers.ao.data import (
@@ -355,13 +356,6 @@ def _allowances(
     return tuple(out)
 
 
-def _seg_dist(p: XY, a: XY, b: XY) -> float:
-    ax, ay = b[0] - a[0], b[1] - a[1]
-    den = ax * ax + ay * ay
-    s = 0.0 if den == 0 else max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay) / den))
-    return math.dist(p, (a[0] + s * ax, a[1] + s * ay))
-
-
 def _flight_ok(
     a: Node, b: Node, d: float, arrive: float, horizon: float, lt: float, off_pad: bool
 ) -> bool:
@@ -413,7 +407,7 @@ def _arcs(
             if not _flight_ok(a, b, d, est[i] + d / vfast, horizon, lt, rules.off_pad_landing):
                 continue
             covers = tuple(
-                s.id for s in sites if _seg_dist((s.x, s.y), (a.x, a.y), (b.x, b.y)) <= r
+                s.id for s in sites if segment_distance((s.x, s.y), (a.x, a.y), (b.x, b.y)) <= r
             )
             arcs.append(Arc(i, j, False, d, covers=covers))
     by_ugv: dict[str, list[int]] = {}

@@ -39,9 +39,11 @@ from dataclasses import replace
 
 import numpy as np
 
+from planner.model.geometry import TOL_M2, circle_entry
 from planner.model.plan import Mode, Plan, TaskSitePoint
 from planner.model.problem import Agent, PlanningProblem
 from planner.model.transition import VehicleState
+from planner.model.world import World
 from planner.solvers.sortie.meet import ugv_havens, ugv_min_cost
 from planner.solvers.sortie.model import (
     BREAK,
@@ -58,11 +60,8 @@ from planner.solvers.sortie.model import (
     UavDecoded,
     UavState,
     UgvTrack,
-    entry,
-    seg_dist,
 )
 from planner.solvers.sortie.planfile import plan_of, put
-from vehicle_models.fleet import Depot
 from vehicle_models.specs import UavSpec, UgvSpec
 
 __all__ = ["Decoder"]
@@ -138,8 +137,8 @@ class Decoder:
         l2 = dx * dx + dy * dy
         fx, fy = self._sx - a[0], self._sy - a[1]
         s = np.clip((fx * dx + fy * dy) / l2, 0.0, 1.0) if l2 > 0 else np.zeros_like(fx)
-        d2 = (fx - s * dx) ** 2 + (fy - s * dy) ** 2
-        return set(np.flatnonzero(d2 <= self.radius * self.radius).tolist())
+        d2 = (fx - s * dx) ** 2 + (fy - s * dy) ** 2  # geometry.segment_distance, vectorised
+        return set(np.flatnonzero(d2 <= self.radius * self.radius + TOL_M2).tolist())
 
     # -- UGVs --------------------------------------------------------------------------------
 
@@ -197,9 +196,8 @@ class Decoder:
         k0 = bisect.bisect_left(ts, t_from - _T_TOL)
         for k in range(max(0, k0), len(ts) - 1):
             a, b = ps[k], ps[k + 1]
-            if seg_dist(c, a, b) <= self.radius:
-                # the first point of the segment within the radius
-                s = entry(c, a, b, self.radius)
+            s = circle_entry(c, a, b, self.radius)  # the first point within the radius
+            if s is not None:
                 return ts[k] + s * (ts[k + 1] - ts[k])
         return ts[-1]
 
@@ -491,7 +489,7 @@ class Decoder:
         spec, v, epm, _ = self._uav(uid)
         r = self.rules
         s0 = self.problem.start.vehicle(uid)
-        st = _initial_state(s0, self.depots, ugvs)
+        st = _initial_state(s0, self.world, ugvs)
         sorties: list[list[int]] = [
             list(grp) for k, grp in itertools.groupby(route, key=lambda s: s == BREAK) if not k
         ]
@@ -667,17 +665,15 @@ class Decoder:
         return plan_of(self.problem, dec)
 
 
-def _initial_state(
-    s0: VehicleState, depots: dict[str, Depot], ugvs: dict[str, UgvTrack]
-) -> UavState:
+def _initial_state(s0: VehicleState, world: World, ugvs: dict[str, UgvTrack]) -> UavState:
     p = (s0.x, s0.y)
     if s0.airborne:
         return UavState(0.0, p, s0.energy_j, "air")
     if s0.host is not None and s0.host in ugvs:
         return UavState(0.0, p, s0.energy_j, "ugv", s0.host)
-    if s0.host is not None and s0.host in depots:
+    if s0.host is not None and any(d.id == s0.host for d in world.depots):
         return UavState(0.0, p, s0.energy_j, "depot", s0.host)
-    for d in depots.values():
-        if math.dist(p, (d.x, d.y)) <= 30.0:
-            return UavState(0.0, p, s0.energy_j, "depot", d.id)
+    depot = world.depot_at(*p)
+    if depot is not None:
+        return UavState(0.0, p, s0.energy_j, "depot", depot.id)
     return UavState(0.0, p, s0.energy_j, "landed")

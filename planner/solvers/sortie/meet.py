@@ -6,7 +6,8 @@ import bisect
 import math
 from collections.abc import Iterator
 
-from planner.solvers.sortie.model import XY, Haven, UgvTrack, project
+from planner.model.geometry import closest_fraction
+from planner.solvers.sortie.model import XY, Haven, UgvTrack
 
 __all__ = ["intercept", "ugv_havens", "ugv_min_cost"]
 
@@ -57,7 +58,7 @@ def _ahead(g: UgvTrack, p: XY, t0: float) -> Iterator[tuple[XY, float]]:
     for k in range(max(0, bisect.bisect_right(ts, t0) - 1), n):
         if k + 1 < n:
             a, b = ps[k], ps[k + 1]
-            s = project(p, a, b)
+            s = closest_fraction(p, a, b)
             yield (
                 (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])),
                 ts[k] + s * (ts[k + 1] - ts[k]),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import bisect
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -140,27 +139,3 @@ class Haven:
     p: XY
     wait_from: float  # arrival at p (waits until t_land)
     cost_j: float  # flight + wait + landing energy
-
-
-def project(c: XY, a: XY, b: XY) -> float:
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    L2 = dx * dx + dy * dy
-    if L2 <= 0.0:
-        return 0.0
-    return min(1.0, max(0.0, ((c[0] - a[0]) * dx + (c[1] - a[1]) * dy) / L2))
-
-
-def seg_dist(c: XY, a: XY, b: XY) -> float:
-    s = project(c, a, b)
-    return math.dist(c, (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])))
-
-
-def entry(c: XY, a: XY, b: XY, r: float) -> float:
-    """The first s in [0, 1] with |a + s (b - a) - c| <= r (the segment is known to reach it)."""
-    fx, fy = a[0] - c[0], a[1] - c[1]
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    A, B, C = dx * dx + dy * dy, 2.0 * (fx * dx + fy * dy), fx * fx + fy * fy - r * r
-    if C <= 0.0 or A == 0.0:
-        return 0.0
-    disc = max(0.0, B * B - 4.0 * A * C)
-    return min(1.0, max(0.0, (-B - math.sqrt(disc)) / (2.0 * A)))

@@ -166,7 +166,7 @@ class _Search:
         if after:
             q = xy[after[0]]
             add += math.dist(xy[s], q) - math.dist(p, q)
-        return add / 16.0
+        return add / self.d.problem.uav(vid).max_speed_mps
 
     def insert(self, cand: Routes, s: int) -> Routes:
         dec = self.eval(cand)

@@ -17,6 +17,7 @@ from gcs_bridge.records.sampler import RecordSampler
 from gcs_bridge.state.events import Activity
 from gcs_bridge.state.telemetry import FleetTelemetry
 from gcs_bridge.state.waiting import Waiter
+from planner.model.problem import PlanningModel
 from tests.paths import CONFIGS, ROOT
 from vehicle_models.fleet import load_fleet
 from vehicle_models.geo import LocalFrame
@@ -100,7 +101,7 @@ def published_telemetry_fields() -> list[str]:
     fleet = load_fleet(CONFIGS / "fleet.yaml")
     frame = LocalFrame(fleet.origin.lat, fleet.origin.lon, fleet.origin.alt)
     waiter = Waiter(1.0)
-    telemetry = FleetTelemetry(fleet, waiter)
+    telemetry = FleetTelemetry(PlanningModel.from_fleet(fleet), waiter)
     activity = Activity([v.id for v in fleet.vehicles], waiter)
     recorder = ExecutedRecorder(fleet, frame)
     sampler = RecordSampler(telemetry, recorder, activity, NullPublisher(), waiter)

@@ -13,6 +13,7 @@ from gcs_bridge.state.sites import SiteTracker
 from gcs_bridge.state.telemetry import FleetTelemetry
 from gcs_bridge.state.waiting import Waiter
 from planner.model.plan import TaskSitePoint
+from planner.model.problem import PlanningModel
 from tests.gcs_bridge.helpers import tel
 from vehicle_models.fleet import FleetConfig
 
@@ -22,9 +23,11 @@ def test_uav_on_a_depot_where_a_ugv_stands_is_on_the_depot(mavlink_fleet: FleetC
     """A UAV standing on depot B next to the UGV is on B's pad (the mock seats it there at the
     start), even when rounding puts it a centimetre nearer the UGV."""
     latest = {"uav1": tel("uav1", *uav_xy), "ugv1": tel("ugv1", 1010.01, 13400.0)}
-    place = place_of(mavlink_fleet, latest["uav1"], latest)
+    place = place_of(PlanningModel.from_fleet(mavlink_fleet), latest["uav1"], latest)
     assert (place.airborne, place.host, place.host_kind) == (False, "B", "depot")
-    landed_on_ugv = place_of(mavlink_fleet, latest["uav1"], latest, prefer="ugv1")
+    landed_on_ugv = place_of(
+        PlanningModel.from_fleet(mavlink_fleet), latest["uav1"], latest, prefer="ugv1"
+    )
     assert landed_on_ugv.host == "ugv1"
 
 
@@ -32,7 +35,7 @@ def test_uav_on_a_depot_where_a_ugv_stands_is_on_the_depot(mavlink_fleet: FleetC
 def test_ugv_host_within_the_dock_radius(mavlink_fleet: FleetConfig, dist: float, host):
     """Off the depots, a UAV on the ground is on the UGV only within the dock radius (30 m)."""
     latest = {"uav1": tel("uav1", 5000.0 + dist, 10000.0), "ugv1": tel("ugv1", 5000.0, 10000.0)}
-    assert place_of(mavlink_fleet, latest["uav1"], latest).host == host
+    assert place_of(PlanningModel.from_fleet(mavlink_fleet), latest["uav1"], latest).host == host
 
 
 def test_system_state_puts_a_docked_uav_on_its_ugv(mavlink_fleet: FleetConfig):
@@ -42,7 +45,7 @@ def test_system_state_puts_a_docked_uav_on_its_ugv(mavlink_fleet: FleetConfig):
         "uav2": tel("uav2", 7000.0, 9000.0, air=True),
         "ugv1": tel("ugv1", 5000.0, 10000.0),
     }
-    telemetry = FleetTelemetry(mavlink_fleet, Waiter(1.0))
+    telemetry = FleetTelemetry(PlanningModel.from_fleet(mavlink_fleet), Waiter(1.0))
     for vid, snap in latest.items():
         telemetry.update(vid, snap)
     x = telemetry.system_state()
@@ -116,7 +119,7 @@ def test_placement_agrees_with_where_the_mock_seats_a_landing_uav(
         "uav1": tel("uav1", *spot),
         "ugv1": replace(tel("ugv1", *ugv_xy), ground_speed_mps=ugv_v),
     }
-    assert place_of(fleet, latest["uav1"], latest).host == seated
+    assert place_of(PlanningModel.from_fleet(fleet), latest["uav1"], latest).host == seated
 
 
 def test_start_placement_agrees_with_the_mock_through_telemetry_rounding(
@@ -139,7 +142,7 @@ def test_start_placement_agrees_with_the_mock_through_telemetry_rounding(
     latest = {v.id: seen(v.id) for v in mavlink_fleet.vehicles}
     for v in mavlink_fleet.uavs:
         assert world.vehicles[v.id].site == "depot:B"
-        assert place_of(mavlink_fleet, latest[v.id], latest).host == "B"
+        assert place_of(PlanningModel.from_fleet(mavlink_fleet), latest[v.id], latest).host == "B"
 
 
 def test_a_landing_under_way_holds_the_replan_until_its_window_ends(mavlink_fleet: FleetConfig):
