@@ -26,7 +26,7 @@ from pydantic import (
 )
 
 from vehicle_models.connection import parse_connection
-from vehicle_models.power import ChargeCurve
+from vehicle_models.power import ChargeCurve, UavPowerCurve, UgvPowerCurve
 from vehicle_models.specs import GroundRules, UavSpec, UgvSpec
 
 __all__ = [
@@ -57,6 +57,8 @@ def _connection_string(text: str) -> str:
 # A MAVLink connection string (vehicle_models.connection), checked at load.
 ConnectionString = Annotated[str, AfterValidator(_connection_string)]
 
+BASE_CRUISE_ALT_M = 30.0
+LAYER_M = 10.0  # vertical separation of the UAVs' default cruise layers
 BASE_TCP_PORT = 5760
 PORT_STRIDE = 10
 
@@ -192,10 +194,26 @@ class Vehicle(_Model):
         default=None,
         description="MAVLink system id, unique; null: the vehicle's index in `vehicles` plus 1.",
     )
-    cruise_alt_m: PositiveFloat = Field(
-        default=30.0,
+    cruise_alt_m: PositiveFloat | None = Field(
+        default=None,
         description="Altitude of a UAV's take-off and waypoints, m above its home "
-        "(MAV_FRAME_GLOBAL_RELATIVE_ALT).",
+        "(MAV_FRAME_GLOBAL_RELATIVE_ALT); null: its own layer, 30 m + 10 m × its index "
+        "among the UAVs, so that UAVs crossing each other are 10 m apart.",
+    )
+    power_factor: PositiveFloat = Field(
+        default=1.0,
+        description="The airframe's power against the paper's curve (Eq. airpower for a UAV, "
+        "Eq. gndpower for a UGV): 1.85 for ArduCopter SITL's stock quad, measured by "
+        "`benchmarks/bench_sitl_phases.py`; the bridge also measures it in flight and "
+        "corrects its plans.",
+    )
+    charge_source: Literal["vehicle", "bridge"] = Field(
+        default="vehicle",
+        description="Who knows a UAV's charge on a pad: `vehicle`, its own battery "
+        "telemetry (the mock, a smart battery); `bridge`, the ground station, which "
+        "integrates the charge curve while it stands on a charging pad and sets the "
+        "autopilot's state of charge before take-off (MAV_CMD_BATTERY_RESET), for "
+        "autopilots whose battery never rises on a pad (ArduPilot SITL).",
     )
 
     @model_validator(mode="after")
@@ -256,6 +274,13 @@ class Rules(_Model):
         default=False,
         description="Whether at most one UAV at a time lands on or takes off from each depot "
         "or UGV.",
+    )
+    ugv_carries_uavs: bool = Field(
+        default=True,
+        description="Whether a UGV carries the UAVs docked on it when it drives on; if not "
+        "(ArduPilot SITL: a copter stays where it landed), a UGV stands still while a UAV is "
+        "docked on it: UAVs land on a parked UGV, charge there while it stays parked and "
+        "take off before it moves.",
     )
     dock_radius_m: PositiveFloat = Field(
         default=30.0,
@@ -458,12 +483,20 @@ class FleetConfig(_Model):
         return UavSpec(
             capacity_j=vehicle.battery_j,
             max_speed_mps=vehicle.max_speed_mps,
+            power=UavPowerCurve(factor=UavPowerCurve().factor * vehicle.power_factor),
             charge=ChargeCurve(knee_j=knee, capacity_j=vehicle.battery_j),
         )
 
     def ugv_spec(self, vehicle: Vehicle) -> UgvSpec:
+        base = UgvPowerCurve()
+        power = UgvPowerCurve(
+            idle_w=base.idle_w * vehicle.power_factor, factor=base.factor * vehicle.power_factor
+        )
         return UgvSpec(
-            capacity_j=vehicle.battery_j, max_speed_mps=vehicle.max_speed_mps, pads=vehicle.pads
+            capacity_j=vehicle.battery_j,
+            max_speed_mps=vehicle.max_speed_mps,
+            pads=vehicle.pads,
+            power=power,
         )
 
     def ground_rules(self) -> GroundRules:
@@ -478,7 +511,14 @@ class FleetConfig(_Model):
             ugv_max_speed_docking_mps=r.ugv_max_speed_docking_mps,
             ugv_max_speed_charging_mps=r.ugv_max_speed_charging_mps,
             single_pad_operations=r.single_pad_operations,
+            ugv_carries_uavs=r.ugv_carries_uavs,
         )
+
+    def cruise_alt_m(self, vehicle: Vehicle) -> float:
+        """A UAV's cruise altitude: the file's, or its own layer (30 m + 10 m per UAV before it)."""
+        if vehicle.cruise_alt_m is not None:
+            return vehicle.cruise_alt_m
+        return BASE_CRUISE_ALT_M + LAYER_M * [v.id for v in self.uavs].index(vehicle.id)
 
     def reserve_j(self, vehicle: Vehicle) -> float:
         return self.planner.reserve_fraction * vehicle.battery_j

@@ -71,7 +71,9 @@ class GroundRules:
     A landing takes `landing_time_s` and `landing_energy_j` at the start of a
     ground segment and a take-off `takeoff_time_s` / `takeoff_energy_j` at its
     end; neither charges. The UGV spends `ugv_charge_efficiency` J per J it
-    delivers to a docked UAV.
+    delivers to a docked UAV. Without `ugv_carries_uavs` a UGV never moves while a UAV
+    is docked on it (ArduPilot SITL: a copter stays where it landed when the rover drives
+    on).
     """
 
     landing_time_s: float = 0.0
@@ -83,6 +85,7 @@ class GroundRules:
     ugv_max_speed_docking_mps: float | None = None
     ugv_max_speed_charging_mps: float | None = None
     single_pad_operations: bool = False
+    ugv_carries_uavs: bool = True
 
 
 PAPER_UAV = UavSpec()

@@ -6,7 +6,8 @@ re-simulation satisfies every rule.
 """
 
 from planner.continuous.flight import FlightOption, flight_energy
-from planner.continuous.implementation import Segment, Simulation, simulate
+from planner.continuous.implementation import Simulation, simulate
+from planner.continuous.segments import Segment
 from planner.continuous.verify import VerificationReport, Violation, ViolationKind, verify
 
 __all__ = [

@@ -21,112 +21,38 @@ Semantics chosen where the format is silent:
   depot) rides on it for ever after and keeps occupying a pad.
 * A vehicle the model does not have, or has with another type, cannot be
   simulated: it is left out (the verifier reports it).
+* Where UGVs cannot carry UAVs (`rules.ugv_carries_uavs: false`) the simulation is the
+  same; the verifier reports every UGV that travels while a UAV is docked on it
+  (`Simulation.dock_spans`, `Simulation.distance_between`).
 """
 
 from __future__ import annotations
 
 import bisect
-import itertools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal
 
-from planner.model.geometry import circle_entry, inside
-from planner.model.plan import Mode, Plan, TaskSitePoint, VehiclePlan
+from planner.continuous.segments import (
+    AIRBORNE_MODES,
+    GroundPhase,
+    Segment,
+    first_within,
+    ground_phases,
+    segments_of,
+)
+from planner.model.geometry import inside
+from planner.model.plan import Plan, TaskSitePoint
 from planner.model.problem import PlanningModel, UavAgent
 from planner.model.transition import SystemState, VehicleState
 from planner.model.world import World
 from vehicle_models.specs import GroundRules, UavSpec, UgvSpec
 
-__all__ = [
-    "AIRBORNE_MODES",
-    "GROUND_MODES",
-    "GroundPhase",
-    "Segment",
-    "Simulation",
-    "first_within",
-    "segments_of",
-    "simulate",
-]
+__all__ = ["Simulation", "simulate"]
 
 XY = tuple[float, float]
 HostKind = Literal["ugv", "depot", "unknown"]
-AIRBORNE_MODES = frozenset({"move", "hover"})
-GROUND_MODES = frozenset({"dock", "landed"})
-
-
-@dataclass(frozen=True, slots=True)
-class Segment:
-    """One breakpoint's segment: from (t0, p0) to (t1, p1) in `mode`."""
-
-    vehicle: str
-    index: int
-    mode: Mode
-    t0: float
-    t1: float
-    p0: XY
-    p1: XY
-    host: str | None = None
-
-    @property
-    def duration(self) -> float:
-        return self.t1 - self.t0
-
-    @property
-    def distance(self) -> float:
-        return math.dist(self.p0, self.p1)
-
-    @property
-    def speed(self) -> float:
-        """Plan-format "move": constant speed v = distance / dt (0 for the stationary modes)."""
-        return self.distance / self.duration if self.mode == "move" else 0.0
-
-    def point_at(self, t: float) -> XY:
-        s = min(1.0, max(0.0, (t - self.t0) / self.duration))
-        (x0, y0), (x1, y1) = self.p0, self.p1
-        return (x0 + s * (x1 - x0), y0 + s * (y1 - y0))
-
-
-@dataclass(frozen=True, slots=True)
-class GroundPhase:
-    """A UAV ground segment (dock / landed) with its landing and take-off windows.
-
-    Ground rules: a stay on the ground entered from the air starts with a landing
-    of `landing_time_s`, one followed by flight ends with a take-off of
-    `takeoff_time_s`; neither window charges. A stay is the run of consecutive
-    ground segments in one place (one host, or one spot off-pad): a plan may cut
-    it with breakpoints (a UGV's, a step's), and the windows belong to the whole
-    run, clipped to it. `landing` is set on the run's first segment, `takeoff` on
-    its last, `required_s` on its first (with `run`, the run's span).
-    """
-
-    segment: Segment
-    landing: tuple[float, float] | None
-    takeoff: tuple[float, float] | None
-    required_s: float
-    run: tuple[float, float]
-    charge_span: tuple[float, float]  # the run's time between its windows
-
-    @property
-    def charge_window(self) -> tuple[float, float]:
-        lo = max(self.segment.t0, self.charge_span[0])
-        hi = min(self.segment.t1, self.charge_span[1])
-        return (lo, max(lo, hi))
-
-    @property
-    def windows(self) -> tuple[tuple[float, float], ...]:
-        return tuple(w for w in (self.landing, self.takeoff) if w is not None)
-
-
-def _same_stay(a: Segment, b: Segment) -> bool:
-    """Two consecutive ground segments of one stay: same mode and host, no move between."""
-    return (
-        b.mode in GROUND_MODES
-        and a.mode == b.mode
-        and a.host == b.host
-        and (a.mode == "dock" or math.dist(a.p1, b.p0) < 1e-6)
-    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,7 +79,9 @@ class Simulation:
         self._plans = {v.id: v for v in plan.vehicles if v.id not in self.skipped}
         self._segments = {vid: segments_of(vp) for vid, vp in self._plans.items()}
         self._t0s = {vid: [s.t0 for s in segs] for vid, segs in self._segments.items()}
-        self._phases = {vid: self._ground_phases(vid) for vid in self.uav_specs}
+        self._phases = {
+            vid: ground_phases(self._segments[vid], self.rules) for vid in self.uav_specs
+        }
         self._jumps = {vid: self._lump_energies(vid) for vid in self._plans}
         self._rest = {vid: self._rest_host(vid) for vid in self.uav_specs}
         self.events: tuple[float, ...] = self._event_times()
@@ -177,39 +105,6 @@ class Simulation:
             else:
                 self.ugv_specs[vp.id] = agent.spec
         return tuple(skipped)
-
-    def _ground_phases(self, vid: str) -> tuple[GroundPhase, ...]:
-        segs = self._segments[vid]
-        r = self.rules
-        out = []
-        i = 0
-        while i < len(segs):
-            if segs[i].mode not in GROUND_MODES:
-                i += 1
-                continue
-            j = i  # the run of ground segments in one place: segs[i..j]
-            while j + 1 < len(segs) and _same_stay(segs[j], segs[j + 1]):
-                j += 1
-            t0, t1 = segs[i].t0, segs[j].t1
-            lands = i > 0 and segs[i - 1].mode in AIRBORNE_MODES
-            takes_off = j + 1 < len(segs) and segs[j + 1].mode in AIRBORNE_MODES
-            landing = (t0, min(t1, t0 + r.landing_time_s)) if lands else None
-            takeoff = (max(t0, t1 - r.takeoff_time_s), t1) if takes_off else None
-            required = r.landing_time_s * lands + r.takeoff_time_s * takes_off
-            span = (landing[1] if landing else t0, takeoff[0] if takeoff else t1)
-            for k in range(i, j + 1):
-                out.append(
-                    GroundPhase(
-                        segs[k],
-                        landing if k == i else None,
-                        takeoff if k == j else None,
-                        required if k == i else 0.0,
-                        (t0, t1),
-                        span,
-                    )
-                )
-            i = j + 1
-        return tuple(out)
 
     def _lump_energies(self, vid: str) -> dict[float, float]:
         """Ground rules: landing energy paid at the landing's start, take-off's at its start."""
@@ -418,6 +313,35 @@ class Simulation:
         """The fastest segment of `vid` overlapping (t0, t1) by a positive time."""
         return max((s.speed for s in self._segments[vid] if s.t0 < t1 and t0 < s.t1), default=0.0)
 
+    def distance_between(self, vid: str, t0: float, t1: float) -> float:
+        """How far `vid` travels in (t0, t1): its path length, segments clipped to the span."""
+        out = 0.0
+        for s in self._segments[vid]:
+            lo, hi = max(t0, s.t0), min(t1, s.t1)
+            if hi > lo and s.duration > 0.0:
+                out += s.distance * (hi - lo) / s.duration
+        return out
+
+    def dock_spans(self, vid: str) -> tuple[tuple[str, float, float], ...]:
+        """A UAV's spans on UGVs, (ugv, t0, t1): its runs of dock segments on one UGV, and
+        its rest on a UGV after its end (to the UGV's own end)."""
+        spans: list[tuple[str, float, float]] = []
+        for s in self._segments.get(vid, ()):
+            if s.mode != "dock" or self.host_kind(s.host) != "ugv" or s.host is None:
+                continue
+            if spans and spans[-1][0] == s.host and abs(spans[-1][2] - s.t0) < 1e-9:
+                spans[-1] = (s.host, spans[-1][1], s.t1)
+            else:
+                spans.append((s.host, s.t0, s.t1))
+        rest = self._rest.get(vid)
+        if rest is not None and self.host_kind(rest) == "ugv":
+            t_end, ugv_end = self.end_time(vid), self.end_time(rest)
+            if spans and spans[-1][0] == rest and abs(spans[-1][2] - t_end) < 1e-9:
+                spans[-1] = (rest, spans[-1][1], max(t_end, ugv_end))
+            elif ugv_end > t_end:
+                spans.append((rest, t_end, ugv_end))
+        return tuple(spans)
+
     def position_at(self, vid: str, t: float) -> XY:
         """zeta(t)'s position; a UAV docked on a UGV rides along with it."""
         _check_time(t)
@@ -486,21 +410,6 @@ class Simulation:
 def simulate(plan: Plan, model: PlanningModel) -> Simulation:
     """Re-simulate `plan` with the model's power curves and ground rules only."""
     return Simulation(plan, model)
-
-
-def first_within(seg: Segment, c: XY, radius: float) -> float | None:
-    """The first time on a straight constant-speed segment within `radius` of c, or None."""
-    s = circle_entry(c, seg.p0, seg.p1, radius)
-    return None if s is None else seg.t0 + s * seg.duration
-
-
-def segments_of(vp: VehiclePlan) -> tuple[Segment, ...]:
-    """A timeline's segments: breakpoint i's mode holds until breakpoint i + 1."""
-    tl = vp.timeline
-    return tuple(
-        Segment(vp.id, i, a.mode, a.t, b.t, (a.x, a.y), (b.x, b.y), a.host)
-        for i, (a, b) in enumerate(itertools.pairwise(tl))
-    )
 
 
 def _check_time(t: float) -> None:

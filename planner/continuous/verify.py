@@ -27,7 +27,8 @@ from enum import Enum
 from shapely.geometry import LineString, Point
 from shapely.geometry.base import BaseGeometry
 
-from planner.continuous.implementation import AIRBORNE_MODES, Segment, Simulation, simulate
+from planner.continuous.implementation import Simulation, simulate
+from planner.continuous.segments import AIRBORNE_MODES, Segment
 from planner.model.plan import Plan
 from planner.model.problem import PlanningModel
 from planner.model.transition import SystemState
@@ -58,6 +59,7 @@ class ViolationKind(Enum):
     TIMES = "times"
     BELIEF = "belief"
     VEHICLES = "vehicles"
+    RIDE = "ride"
 
 
 @dataclass(frozen=True, slots=True)
@@ -403,6 +405,26 @@ def _check_docking_speed(ctx: _Context) -> Iterator[Violation]:
                 yield Violation(ViolationKind.LANDING, vid, lo, msg)
 
 
+def _check_rides(ctx: _Context) -> Iterator[Violation]:
+    """Without `ugv_carries_uavs`, a UGV stands still while a UAV is docked on it.
+
+    ArduPilot SITL cannot carry a copter: one that landed on a rover stays on the ground
+    where it landed when the rover drives on. A docked span (a run of dock segments on
+    one UGV, or the rest on it after the UAV's end) in which the UGV travels more than
+    the stationary tolerance is a ride.
+    """
+    if ctx.sim.rules.ugv_carries_uavs:
+        return
+    for vid in ctx.sim.uav_specs:
+        for host, t0, t1 in ctx.sim.dock_spans(vid):
+            moved = ctx.sim.distance_between(host, t0, t1)
+            if moved > STATIONARY_TOL_M:
+                drives = (s for s in ctx.sim.segments(host) if s.t0 < t1 and s.t1 > t0)
+                start = next((max(t0, s.t0) for s in drives if s.distance > 0.0), t0)
+                msg = f"docked on {host} from t={t0:.1f}s while it drives {moved:.1f} m"
+                yield Violation(ViolationKind.RIDE, vid, start, msg)
+
+
 # Task and end ----------------------------------------------------------------
 
 
@@ -461,6 +483,7 @@ _CHECKS: tuple[Check, ...] = (
     _check_ground_time,
     _check_single_pad,
     _check_docking_speed,
+    _check_rides,
     _check_sites,
     _check_end_states,
     _check_times,

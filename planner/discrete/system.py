@@ -209,80 +209,17 @@ def build_sampled_system(
     extra_ugv_nodes: Iterable[XY] = (),
 ) -> SampledSystem:
     """Build S_d for `problem`, containing the extra points (for recursive feasibility)."""
-    world, settings, rules = problem.world, problem.settings, problem.rules
-    step = settings.time_step_s
-    tol = world.road_tolerance_m
-
-    # P_g: road samples, depots and UGV starts on the road, task sites on the road.
-    road: list[XY] = [(s.x, s.y) for s in world.roads.sample(settings.road_spacing_m)]
-    for d in world.depots:
-        if world.roads.distance_to_road(d.x, d.y) <= tol:
-            _add_unique(road, (d.x, d.y))
-    for s in problem.sites:
-        if world.roads.distance_to_road(s.x, s.y) <= tol:
-            _add_unique(road, (s.x, s.y))
-    for v in problem.start.vehicles:
-        if v.type == "ugv":
-            _add_unique(road, (v.x, v.y))
-    for p in extra_ugv_nodes:
-        _add_unique(road, p)
-
-    # P_a: the oriented, cropped grid without points that duplicate a road point.
-    region_pts = [pt for _, line in world.roads.polylines for pt in line]
-    region_pts += [(d.x, d.y) for d in world.depots] + [(s.x, s.y) for s in problem.sites]
-    region_pts += [(v.x, v.y) for v in problem.start.vehicles]
-    hull = MultiPoint(region_pts).convex_hull
-    grid_all, _ = triangular_grid(hull, settings.grid_spacing_m, road)
-    redundant = 0.3 * settings.grid_spacing_m
-    grid = [g for g in grid_all if min(math.dist(g, r) for r in road) > redundant]
-    air: list[XY] = list(road)
+    step = problem.settings.time_step_s
+    road = _road_nodes(problem, extra_ugv_nodes)
+    air, grid, depot_node, site_node = _air_nodes(problem, road, extra_uav_nodes)
     ugv_to_uav = tuple(range(len(road)))
-    for g in grid:
-        _add_unique(air, g)
-    depot_node = {d.id: _add_unique(air, (d.x, d.y)) for d in world.depots}
-    site_node = {s.id: _add_unique(air, (s.x, s.y)) for s in problem.sites}
-    for v in problem.start.vehicles:
-        if v.type == "uav":
-            _add_unique(air, (v.x, v.y))
-    for p in extra_uav_nodes:
-        _add_unique(air, p)
-    site_road_node = {}
-    for s in problem.sites:
-        for i, r in enumerate(road):
-            if math.dist(r, (s.x, s.y)) < _SAME_M:
-                site_road_node[s.id] = i
+    site_road_node = _site_road_nodes(problem, road)
 
     a = np.asarray(air)
     uav_dist = np.linalg.norm(a[:, None, :] - a[None, :, :], axis=2)
-    road_dist = np.asarray(world.roads.distances_between(road))
-
-    uav_neighbours, uav_levels = {}, {}
-    for agent in problem.uavs:
-        spec = agent.spec
-        reach = spec.max_speed_mps * step
-        uav_neighbours[agent.id] = tuple(
-            tuple(int(q) for q in np.flatnonzero((uav_dist[p] <= reach + 1e-6) & (uav_dist[p] > 0)))
-            for p in range(len(air))
-        )
-        uav_levels[agent.id] = _uav_levels(problem, agent, spec, rules, step)
-
-    ugv_neighbours, ugv_levels, ugv_edge_cost = {}, {}, {}
-    for ugv in problem.ugvs:
-        ugv_spec = ugv.spec
-        reach = ugv_spec.max_speed_mps * step
-        ugv_neighbours[ugv.id] = tuple(
-            tuple(
-                int(q) for q in np.flatnonzero((road_dist[p] <= reach + 1e-6) & (road_dist[p] > 0))
-            )
-            for p in range(len(road))
-        )
-        lv = _ugv_levels(problem, ugv, ugv_spec, rules, step)
-        ugv_levels[ugv.id] = lv
-        ugv_edge_cost[ugv.id] = {
-            (p, q): math.ceil(ugv_spec.move_energy(road_dist[p, q] / step, step) / lv.unit_j - 1e-9)
-            for p in range(len(road))
-            for q in ugv_neighbours[ugv.id][p]
-        }
+    road_dist = np.asarray(problem.world.roads.distances_between(road))
+    uav_neighbours, uav_levels = _uav_tables(problem, uav_dist, len(air))
+    ugv_neighbours, ugv_levels, ugv_edge_cost = _ugv_tables(problem, road_dist, len(road))
 
     sweeps = _sweeps(problem, road, road_dist, site_road_node)
     uav_sweeps = {
@@ -318,6 +255,110 @@ def build_sampled_system(
         start_node=start_node,
         uav_sweeps=uav_sweeps,
     )
+
+
+def _road_nodes(problem: PlanningProblem, extra: Iterable[XY]) -> list[XY]:
+    """P_g: road samples, depots and UGV starts on the road, task sites on the road."""
+    world, settings = problem.world, problem.settings
+    tol = world.road_tolerance_m
+    road: list[XY] = [(s.x, s.y) for s in world.roads.sample(settings.road_spacing_m)]
+    for d in world.depots:
+        if world.roads.distance_to_road(d.x, d.y) <= tol:
+            _add_unique(road, (d.x, d.y))
+    for s in problem.sites:
+        if world.roads.distance_to_road(s.x, s.y) <= tol:
+            _add_unique(road, (s.x, s.y))
+    for v in problem.start.vehicles:
+        if v.type == "ugv":
+            _add_unique(road, (v.x, v.y))
+    for p in extra:
+        _add_unique(road, p)
+    return road
+
+
+def _air_nodes(
+    problem: PlanningProblem, road: list[XY], extra: Iterable[XY]
+) -> tuple[list[XY], list[XY], dict[str, int], dict[str, int]]:
+    """P_a (P_g first), the grid points kept in it, and the depots' and sites' nodes.
+
+    The oriented grid is cropped to the convex hull of the region of operation, without
+    the points that duplicate a road point.
+    """
+    world, settings = problem.world, problem.settings
+    region_pts = [pt for _, line in world.roads.polylines for pt in line]
+    region_pts += [(d.x, d.y) for d in world.depots] + [(s.x, s.y) for s in problem.sites]
+    region_pts += [(v.x, v.y) for v in problem.start.vehicles]
+    hull = MultiPoint(region_pts).convex_hull
+    grid_all, _ = triangular_grid(hull, settings.grid_spacing_m, road)
+    redundant = 0.3 * settings.grid_spacing_m
+    grid = [g for g in grid_all if min(math.dist(g, r) for r in road) > redundant]
+    air: list[XY] = list(road)
+    for g in grid:
+        _add_unique(air, g)
+    depot_node = {d.id: _add_unique(air, (d.x, d.y)) for d in world.depots}
+    site_node = {s.id: _add_unique(air, (s.x, s.y)) for s in problem.sites}
+    for v in problem.start.vehicles:
+        if v.type == "uav":
+            _add_unique(air, (v.x, v.y))
+    for p in extra:
+        _add_unique(air, p)
+    return air, grid, depot_node, site_node
+
+
+def _site_road_nodes(problem: PlanningProblem, road: list[XY]) -> dict[str, int]:
+    """Task site id -> P_g index, for the sites on the road (the last matching node)."""
+    site_road_node = {}
+    for s in problem.sites:
+        for i, r in enumerate(road):
+            if math.dist(r, (s.x, s.y)) < _SAME_M:
+                site_road_node[s.id] = i
+    return site_road_node
+
+
+def _uav_tables(
+    problem: PlanningProblem, uav_dist: np.ndarray, n_air: int
+) -> tuple[dict[str, tuple[tuple[int, ...], ...]], dict[str, UavLevels]]:
+    """Per UAV: the nodes within one step's flight of each node, and the energy levels."""
+    step, rules = problem.settings.time_step_s, problem.rules
+    uav_neighbours, uav_levels = {}, {}
+    for agent in problem.uavs:
+        spec = agent.spec
+        reach = spec.max_speed_mps * step
+        uav_neighbours[agent.id] = tuple(
+            tuple(int(q) for q in np.flatnonzero((uav_dist[p] <= reach + 1e-6) & (uav_dist[p] > 0)))
+            for p in range(n_air)
+        )
+        uav_levels[agent.id] = _uav_levels(problem, agent, spec, rules, step)
+    return uav_neighbours, uav_levels
+
+
+def _ugv_tables(
+    problem: PlanningProblem, road_dist: np.ndarray, n_road: int
+) -> tuple[
+    dict[str, tuple[tuple[int, ...], ...]],
+    dict[str, UgvLevels],
+    dict[str, dict[tuple[int, int], int]],
+]:
+    """Per UGV: the road nodes within one step's drive, the energy levels, each edge's cost."""
+    step, rules = problem.settings.time_step_s, problem.rules
+    ugv_neighbours, ugv_levels, ugv_edge_cost = {}, {}, {}
+    for ugv in problem.ugvs:
+        ugv_spec = ugv.spec
+        reach = ugv_spec.max_speed_mps * step
+        ugv_neighbours[ugv.id] = tuple(
+            tuple(
+                int(q) for q in np.flatnonzero((road_dist[p] <= reach + 1e-6) & (road_dist[p] > 0))
+            )
+            for p in range(n_road)
+        )
+        lv = _ugv_levels(problem, ugv, ugv_spec, rules, step)
+        ugv_levels[ugv.id] = lv
+        ugv_edge_cost[ugv.id] = {
+            (p, q): math.ceil(ugv_spec.move_energy(road_dist[p, q] / step, step) / lv.unit_j - 1e-9)
+            for p in range(n_road)
+            for q in ugv_neighbours[ugv.id][p]
+        }
+    return ugv_neighbours, ugv_levels, ugv_edge_cost
 
 
 def _nearest(nodes: Sequence[XY], p: XY) -> int:

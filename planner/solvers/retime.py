@@ -14,7 +14,11 @@ task site is still passed) and recomputes its timing in continuous time:
   computed from the exact continuous model and corrected over a few
   re-simulations;
 - a UAV's docking on a UGV stays tied to the same two UGV breakpoints, so the
-  order of events on every UGV, and its pad occupancy, is the incumbent's.
+  order of events on every UGV, and its pad occupancy, is the incumbent's;
+- where UGVs cannot carry UAVs (`rules.ugv_carries_uavs: false`), a UGV's move never
+  overlaps a UAV's dock on it: the UGV parks before the UAV lands and waits until it
+  takes off (or, for a UAV resting on it after its end, to the end); an incumbent that
+  carries a UAV cannot be re-timed into one that does not.
 
 The schedule is a longest-path problem over the breakpoints (synchronised
 breakpoints of a UAV and its host are one event), solved in integer
@@ -31,6 +35,7 @@ from typing import Literal
 
 from planner.continuous.flight import FlightOption, flight_energy
 from planner.continuous.implementation import Simulation, simulate
+from planner.continuous.verify import STATIONARY_TOL_M
 from planner.model.errors import PlanningError, VerificationFailed
 from planner.model.plan import Breakpoint, Plan, VehiclePlan
 from planner.model.problem import PlanningProblem, UavAgent
@@ -144,6 +149,10 @@ def _build_graph(
                         g.union((ugv.id, j1), (v.id, i + 1))
     if rules.single_pad_operations:
         g.edges += _pad_order(vehicles, problem)
+    if not rules.ugv_carries_uavs:
+        # (a UGV arriving as a UAV lands on it is one event already: no edge needed)
+        parked = _parked_under_docks(vehicles, problem)
+        g.edges += [e for e in parked if g.find(e[0]) != g.find(e[1])]
     # Every vehicle's first breakpoint is the same event: the start (vehicle ids are not empty).
     for vid in vehicles:
         g.union((vid, 0), (next(iter(vehicles)), 0))
@@ -157,7 +166,7 @@ def _pad_order(
 
     A landing window opens at its ground segment's first breakpoint and lasts
     `landing_time_s`; a take-off window closes at the breakpoint after its ground
-    segment and lasts `takeoff_time_s` (planner.continuous.implementation.GroundPhase). Each
+    segment and lasts `takeoff_time_s` (planner.continuous.segments.GroundPhase). Each
     window on a host must close before the next one opens: an edge from the anchor
     of one to the anchor of the next, for the pairs the incumbent already keeps apart.
     """
@@ -189,6 +198,64 @@ def _pad_order(
                 weight = w1[4] - w2[3]  # hi1 <= lo2
                 edges.append((w1[2], w2[2], math.ceil(weight * 1000.0 - 1e-6)))
     return edges
+
+
+def _parked_under_docks(
+    vehicles: dict[str, _Vehicle], problem: PlanningProblem
+) -> list[tuple[tuple[str, int], tuple[str, int], int]]:
+    """No UGV carries a UAV: each UGV move ends before a dock on it starts, or starts after
+    the dock ends (edges in the incumbent's order); a UAV resting on a UGV after its end
+    comes after the UGV's last move. Raises if the incumbent itself carries one."""
+    draft = replace(
+        _plan_of(vehicles, problem), mission_time_s=max(v.points[-1].t for v in vehicles.values())
+    )
+    sim = simulate(draft, problem.model)
+    edges = []
+    for v in vehicles.values():
+        if v.type != "uav":
+            continue
+        end = len(v.points) - 1
+        for host, t0, t1 in sim.dock_spans(v.id):
+            ugv = vehicles[host]
+            i0 = _index_at(v, t0)
+            i1 = end if t1 >= v.points[-1].t - _SYNC_S else _index_at(v, t1)
+            open_end = i1 == end  # resting on it from its end: to the UGV's own end
+            for j, (a, b) in enumerate(itertools.pairwise(ugv.points)):
+                d = math.dist((a.x, a.y), (b.x, b.y))
+                if a.mode != "move" or d <= 1e-9:
+                    continue
+                if b.t <= t0 + _SYNC_S:
+                    edges.append(((host, j + 1), (v.id, i0), 0))
+                    continue
+                if a.t >= t1 - _SYNC_S and not open_end:
+                    edges.append(((v.id, i1), (host, j), 0))
+                    continue
+                # An overlap: the incumbent's millisecond rounding (a UGV parking a few ms
+                # after the UAV landed) is put in order; a real drive cannot be.
+                lo, hi = max(a.t, t0), min(b.t, t1)
+                if d * (hi - lo) / (b.t - a.t) > STATIONARY_TOL_M:
+                    raise PlanningError(f"the incumbent carries {v.id} on {host} at t={lo:.1f}s")
+                if a.t < t0 and b.t <= t1:
+                    edges.append(((host, j + 1), (v.id, i0), 0))
+                elif b.t > t1 and a.t >= t0 and not open_end:
+                    edges.append(((v.id, i1), (host, j), 0))
+    return edges
+
+
+def _plan_of(vehicles: dict[str, _Vehicle], problem: PlanningProblem) -> Plan:
+    """The vehicles' breakpoints (those the graph splits in included) as a plan."""
+    return Plan(
+        scenario=problem.world.scenario,
+        origin_lat=problem.world.origin_lat,
+        origin_lon=problem.world.origin_lon,
+        task_sites=problem.sites,
+        vehicles=tuple(
+            VehiclePlan(v.id, v.type, _initial(problem, v.id), tuple(v.points))
+            for v in vehicles.values()
+        ),
+        mission_time_s=0.0,
+        coverage_time_s=None,
+    )
 
 
 def _index_at(v: _Vehicle, t: float) -> int:

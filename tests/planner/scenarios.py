@@ -15,8 +15,13 @@ def small_fleet(
     uav_battery_j: float = 287_700.0,
     strict: bool = False,
     max_horizon: int = 30,
+    carries: bool = True,
 ) -> FleetConfig:
-    """A random bent road of 4-7 km with depots at both ends and the fleet at one end."""
+    """A random bent road of 4-7 km with depots at both ends and the fleet at one end.
+
+    `strict` adds the ARL landing, take-off and off-pad rules; `carries=False` sets
+    `rules.ugv_carries_uavs: false` (no UGV carries a docked UAV).
+    """
     rng = random.Random(seed)
     x, y = 2000.0, 2000.0
     pts = [(x, y)]
@@ -59,14 +64,19 @@ def small_fleet(
         ],
         "planner": {"max_horizon_steps": max_horizon},
     }
+    rules: dict[str, object] = {}
     if strict:
-        doc["rules"] = {
+        rules |= {
             "off_pad_landing": False,
             "landing_time_s": 30,
             "landing_energy_j": 7200,
             "takeoff_time_s": 6,
             "takeoff_energy_j": 4000,
         }
+    if not carries:
+        rules["ugv_carries_uavs"] = False
+    if rules:
+        doc["rules"] = rules
     return parse_fleet(doc, f"gen-{seed}")
 
 

@@ -6,7 +6,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import replace
 
-from planner.continuous.implementation import Simulation, segments_of, simulate
+from planner.continuous.implementation import Simulation, simulate
+from planner.continuous.segments import segments_of
 from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan
 from planner.model.problem import PlanningProblem
 from planner.solvers.ao.data import INF, XY, AoRoute, AoTask

@@ -18,6 +18,7 @@ INF = math.inf
 SPEED_MARGIN_MPS = 0.02  # plan files round times to 1 ms; 16 m/s * 1 ms would exceed 1 cm
 ENERGY_MARGIN_J = 50.0  # and the rounding moves energies by a fraction of a joule per segment
 COVER_MARGIN_M = 1.0
+PARKED_M = 1e-3  # a UGV that travels no farther over a span stands still (rides chain spans)
 
 
 class AoNeedsIncumbent(PlanningError):

@@ -3,6 +3,11 @@
 The visit set N^v (required and optional sites), the depots N^d, the UGV
 rendezvous N^g at the UGV's breakpoint times, and the incumbent UAV's own
 stops, so that its order is a feasible point (Theorem 3); see `planner.solvers.ao`.
+
+Where UGVs cannot carry UAVs (`rules.ugv_carries_uavs: false`), a ride arc joins two
+rendezvous of a UGV only if the UGV stands still between them, a route ends on a UGV only
+where it stands still to its end, and a flight may join two rendezvous of one UGV that
+drives in between (take off before it drives on, land on it where it parks next).
 """
 
 from __future__ import annotations
@@ -11,13 +16,8 @@ import itertools
 import math
 from collections.abc import Iterable, Sequence
 
-from planner.continuous.implementation import (
-    Segment,
-    Simulation,
-    first_within,
-    segments_of,
-    simulate,
-)
+from planner.continuous.implementation import Simulation, simulate
+from planner.continuous.segments import Segment, first_within, segments_of
 from planner.model.geometry import segment_distance
 from planner.model.plan import Breakpoint, Plan, TaskSitePoint, VehiclePlan
 from planner.model.problem import PlanningProblem
@@ -25,6 +25,7 @@ from planner.solvers.ao.data import (
     COVER_MARGIN_M,
     ENERGY_MARGIN_J,
     INF,
+    PARKED_M,
     SPEED_MARGIN_MPS,
     XY,
     AoTask,
@@ -98,6 +99,14 @@ def _overlaps(lo: float, hi: float, intervals: Iterable[tuple[float, float]]) ->
     return any(lo < b - 1e-9 and a < hi - 1e-9 for a, b in intervals)
 
 
+def _parked(sim: Simulation, ugv: str, t0: float, t1: float) -> bool:
+    """Whether UGV `ugv` may hold a docked UAV over (t0, t1): it carries UAVs (the rules),
+    or it stands still then (t1 = inf: to its end)."""
+    if sim.rules.ugv_carries_uavs:
+        return True
+    return sim.distance_between(ugv, t0, min(t1, sim.end_time(ugv))) <= PARKED_M
+
+
 def _slow_time(sim: Simulation, ugv: str, t0: float, t1: float, limit: float | None) -> float:
     if t1 <= t0:
         return 0.0
@@ -165,7 +174,7 @@ class _Book:
         can_take = (lim is None or sim.max_speed_between(ugv, *take) <= lim + 1e-9) and not (
             r.takeoff_time_s > 0 and _overlaps(*take, wins)
         )
-        final_ok = not _overlaps(t, INF, self.full[ugv])
+        final_ok = not _overlaps(t, INF, self.full[ugv]) and _parked(sim, ugv, t, INF)
         idx = self.add(Node("rdv", x, y, ugv, t, True, final_ok, can_land, can_take))
         self._rdv[key] = idx
         return idx
@@ -174,7 +183,8 @@ class _Book:
         st = self.p.start.vehicle(self.uav)
         kind = self.sim.host_kind(st.host)
         if kind == "ugv" and st.host is not None:
-            idx = self.add(Node("start", st.x, st.y, st.host, 0.0, True, True))
+            final_ok = _parked(self.sim, st.host, 0.0, INF)
+            idx = self.add(Node("start", st.x, st.y, st.host, 0.0, True, final_ok))
             self._rdv[(st.host, 0.0)] = idx
             return idx, "ugv"
         if kind == "depot" and st.host is not None:
@@ -242,56 +252,19 @@ def ao_tasks(
 
 
 def _task(problem: PlanningProblem, inc: Plan, sim: Simulation, uav: str, align: bool) -> AoTask:
+    """UAV uav's problem: the sites it must or may cover, its nodes and arcs, its energies."""
     rules, world = problem.rules, problem.world
     agent = problem.uav(uav)
     spec = agent.spec
-    ugvs = {g.id for g in problem.ugvs}
     r = world.visit_radius_m
     sites = problem.sites
-    seen = {
-        v.id: first_visits(sim.segments(v.id), v.timeline[-1], ugvs, sites, r) for v in inc.vehicles
-    }
-    finishes = {u.id: finish_time(inc.vehicle(u.id), rules.landing_time_s) for u in problem.uavs}
-    others = [u.id for u in problem.uavs if u.id != uav]
-    floor = max((finishes[w] for w in others), default=0.0)
-    required, optional = [], []
-    for s in sites:
-        if any(s.id in seen[w] for w in others):
-            continue
-        c = min((seen[g][s.id] for g in ugvs if s.id in seen[g]), default=INF)
-        if c == INF:
-            required.append(s.id)
-        elif c > floor + _EPS:
-            optional.append((s.id, c))
-
+    required, optional, floor, finishes = _sites_left(problem, inc, sim, uav)
     book = _Book(problem, sim, uav)
     start, start_mode = book.start()
     route = book.incumbent_route(inc.vehicle(uav), start)
-    for d in world.depots:
-        for _ in range(2 if d.charges_uavs else 1):
-            book.depot(d.id)
-    for g in ugvs:
-        for bp in inc.vehicle(g).timeline:
-            if 0.0 < bp.t < inc.mission_time_s - _EPS:
-                book.rdv(g, bp.t)
     wanted = {sid for sid in required} | {sid for sid, _ in optional}
-    nodes_xy = [(n.x, n.y) for n in book.nodes if n.kind in ("site", "depot")]
-    for s in sites:
-        if s.id in wanted and all(math.dist(p, (s.x, s.y)) > r - COVER_MARGIN_M for p in nodes_xy):
-            book.waypoint((s.x, s.y))
-
-    vcap = spec.max_speed_mps - SPEED_MARGIN_MPS
-    speeds = {vcap}
-    free_ground = rules.off_pad_landing and not any(
-        (rules.landing_time_s, rules.landing_energy_j, rules.takeoff_time_s, rules.takeoff_energy_j)
-    )
-    if not free_ground:
-        # Waiting in the air costs Pe_a(0); a slower leg can be cheaper than dash-and-hover.
-        speeds.add(min(vcap, _min_power_speed(spec.power, vcap)))
-        for seg in segments_of(inc.vehicle(uav)):
-            if seg.mode == "move" and seg.speed > 0.5:
-                speeds.add(min(vcap, math.ceil(seg.speed * 100.0) / 100.0))
-    speed_table = tuple((v, spec.power.power_w(v) / v) for v in sorted(speeds))
+    _add_nodes(book, problem, inc, wanted)
+    speed_table = _speed_table(problem, inc, uav)
     nodes = tuple(book.nodes)
     wanted_sites = [s for s in sites if s.id in wanted]
     arcs = _arcs(
@@ -327,6 +300,71 @@ def _task(problem: PlanningProblem, inc: Plan, sim: Simulation, uav: str, align:
     )
 
 
+def _sites_left(
+    problem: PlanningProblem, inc: Plan, sim: Simulation, uav: str
+) -> tuple[list[str], list[tuple[str, float]], float, dict[str, float]]:
+    """The sites no other UAV covers: required (no UGV does either) and optional (a UGV
+    does, at the time given, after the floor: the other UAVs' latest finish); the floor;
+    every UAV's finish time."""
+    rules, world = problem.rules, problem.world
+    ugvs = {g.id for g in problem.ugvs}
+    r = world.visit_radius_m
+    sites = problem.sites
+    seen = {
+        v.id: first_visits(sim.segments(v.id), v.timeline[-1], ugvs, sites, r) for v in inc.vehicles
+    }
+    finishes = {u.id: finish_time(inc.vehicle(u.id), rules.landing_time_s) for u in problem.uavs}
+    others = [u.id for u in problem.uavs if u.id != uav]
+    floor = max((finishes[w] for w in others), default=0.0)
+    required, optional = [], []
+    for s in sites:
+        if any(s.id in seen[w] for w in others):
+            continue
+        c = min((seen[g][s.id] for g in ugvs if s.id in seen[g]), default=INF)
+        if c == INF:
+            required.append(s.id)
+        elif c > floor + _EPS:
+            optional.append((s.id, c))
+    return required, optional, floor, finishes
+
+
+def _add_nodes(book: _Book, problem: PlanningProblem, inc: Plan, wanted: set[str]) -> None:
+    """The depots (charging ones twice), the UGVs' rendezvous at the incumbent's breakpoints,
+    and a waypoint on every wanted site no site or depot node already covers."""
+    world = problem.world
+    ugvs = {g.id for g in problem.ugvs}
+    r = world.visit_radius_m
+    for d in world.depots:
+        for _ in range(2 if d.charges_uavs else 1):
+            book.depot(d.id)
+    for g in ugvs:
+        for bp in inc.vehicle(g).timeline:
+            if 0.0 < bp.t < inc.mission_time_s - _EPS:
+                book.rdv(g, bp.t)
+    nodes_xy = [(n.x, n.y) for n in book.nodes if n.kind in ("site", "depot")]
+    for s in problem.sites:
+        if s.id in wanted and all(math.dist(p, (s.x, s.y)) > r - COVER_MARGIN_M for p in nodes_xy):
+            book.waypoint((s.x, s.y))
+
+
+def _speed_table(problem: PlanningProblem, inc: Plan, uav: str) -> tuple[tuple[float, float], ...]:
+    """(speed, energy per metre) of the speeds the UAV's flights may use, slowest first."""
+    rules = problem.rules
+    spec = problem.uav(uav).spec
+    vcap = spec.max_speed_mps - SPEED_MARGIN_MPS
+    speeds = {vcap}
+    free_ground = rules.off_pad_landing and not any(
+        (rules.landing_time_s, rules.landing_energy_j, rules.takeoff_time_s, rules.takeoff_energy_j)
+    )
+    if not free_ground:
+        # Waiting in the air costs Pe_a(0); a slower leg can be cheaper than dash-and-hover.
+        speeds.add(min(vcap, _min_power_speed(spec.power, vcap)))
+        for seg in segments_of(inc.vehicle(uav)):
+            if seg.mode == "move" and seg.speed > 0.5:
+                speeds.add(min(vcap, math.ceil(seg.speed * 100.0) / 100.0))
+    return tuple((v, spec.power.power_w(v) / v) for v in sorted(speeds))
+
+
 def _min_power_speed(power: UavPowerCurve, vcap: float) -> float:
     grid = [vcap * k / 200.0 for k in range(1, 201)]
     return min(grid, key=power.power_w)
@@ -357,9 +395,19 @@ def _allowances(
 
 
 def _flight_ok(
-    a: Node, b: Node, d: float, arrive: float, horizon: float, lt: float, off_pad: bool
+    a: Node,
+    b: Node,
+    d: float,
+    arrive: float,
+    horizon: float,
+    lt: float,
+    off_pad: bool,
+    can_ride: bool = True,
 ) -> bool:
-    """Prune flights that cannot be in a route, or that a ride or a stay does better."""
+    """Prune flights that cannot be in a route, or that a ride or a stay does better.
+
+    `can_ride`: whether a ride could join a and b, were they rendezvous of one UGV.
+    """
     if arrive > horizon:
         return False
     if d < 1e-6 and "rdv" not in (a.kind, b.kind) and not (a.kind != "depot" == b.kind):
@@ -371,7 +419,8 @@ def _flight_ok(
     if not (b.can_land or off_pad) or arrive > b.gamma + 1e-9:
         return False
     # Between two rendezvous of one UGV, riding along is never worse than flying.
-    return not (a.kind == "rdv" and (a.host == b.host or b.gamma < a.gamma + d / 1e9 + lt))
+    same_host = a.host == b.host and can_ride
+    return not (a.kind == "rdv" and (same_host or b.gamma < a.gamma + d / 1e9 + lt))
 
 
 def _arcs(
@@ -404,7 +453,11 @@ def _arcs(
             d = math.dist((a.x, a.y), (b.x, b.y))
             if j == i or b.kind == "start" or d > reach:
                 continue
-            if not _flight_ok(a, b, d, est[i] + d / vfast, horizon, lt, rules.off_pad_landing):
+            one_ugv = a.kind == b.kind == "rdv" and a.host == b.host and a.host is not None
+            rides = not one_ugv or _parked(sim, str(a.host), a.gamma, b.gamma)
+            if not _flight_ok(
+                a, b, d, est[i] + d / vfast, horizon, lt, rules.off_pad_landing, rides
+            ):
                 continue
             covers = tuple(
                 s.id for s in sites if segment_distance((s.x, s.y), (a.x, a.y), (b.x, b.y)) <= r
@@ -422,6 +475,8 @@ def _arcs(
                 span = b.gamma - a.gamma
                 if span < lt + tt or _overlaps(a.gamma, b.gamma, full.get(g, ())):
                     continue  # the windows must fit; a pad must be free the whole ride
+                if not _parked(sim, g, a.gamma, b.gamma):
+                    continue  # a UGV that cannot carry UAVs stands still under a docked one
                 lim = rules.ugv_max_speed_charging_mps
                 chg = _slow_time(sim, g, a.gamma + lt, b.gamma - tt, lim)
                 arcs.append(Arc(i, j, True, charge_s=chg, span_s=span))

@@ -27,6 +27,8 @@ UavBreakpoint = tuple[float, XY, Mode, str | None, int | None]
 """A decoded UAV breakpoint: t, p, mode, host, site."""
 GroundBreakpoint = tuple[float, XY, Mode, str | None]
 """A breakpoint before a sortie's launch: t, p, mode, host."""
+Occupancy = dict[str, list[tuple[float, float]]]
+"""The pads taken: host -> (start, end) of every dock on it."""
 BREAK = -1  # in a UAV's route: recharge between the sites before and after
 SPEED_MARGIN_MPS = 0.02  # plan times are rounded to 1 ms
 ENERGY_MARGIN = 0.002  # of a UAV's capacity, kept back from every sortie

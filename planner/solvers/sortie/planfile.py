@@ -27,8 +27,10 @@ def plan_of(problem: PlanningProblem, dec: Decoded) -> Plan:
         start = problem.start.vehicle(v.id)
         if v.id in dec.ugvs:
             g = dec.ugvs[v.id]
+            # A track stands still only where it holds for UAVs on it (the rules): a wait.
             pts: list[UavBreakpoint] = [
-                (t, p, "move", None, None) for t, p in zip(g.ts, g.ps, strict=True)
+                (t, p, "move" if p != q else "wait", None, None)
+                for t, p, q in zip(g.ts, g.ps, [*g.ps[1:], g.ps[-1]], strict=True)
             ]
             t_last, p_last, *_ = pts[-1]
             pts[-1] = (t_last, p_last, "wait", None, None)

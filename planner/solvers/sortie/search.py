@@ -29,7 +29,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from planner.continuous.implementation import first_within, simulate
+from planner.continuous.implementation import simulate
+from planner.continuous.segments import first_within
 from planner.model.errors import InfeasibleError, PlanningError, VerificationFailed
 from planner.model.plan import Plan
 from planner.model.problem import PlanningProblem

@@ -14,7 +14,7 @@ from planner.model.plan import Plan
 from planner.model.problem import PlanningProblem
 from planner.solvers.api import Budget, SolverResult, verified
 from planner.solvers.retime import retime
-from planner.solvers.tdo.encoding import solve_tdo
+from planner.solvers.tdo.search import solve_tdo
 
 __all__ = ["TdoSolver"]
 

@@ -15,7 +15,8 @@ from planner.model.problem import PlanningProblem
 from planner.solvers.api import Budget
 from planner.solvers.registry import make_solvers
 from planner.solvers.tdo import TdoSolver
-from planner.solvers.tdo.encoding import _Model, solve_tdo
+from planner.solvers.tdo.encoding import _Model
+from planner.solvers.tdo.search import solve_tdo
 from tests.paths import ROOT
 from tests.planner.scenarios import small_fleet, unreachable_doc
 from vehicle_models.fleet import load_fleet, parse_fleet
