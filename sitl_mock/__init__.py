@@ -4,7 +4,7 @@
 MAVLink endpoint over loopback; `World` is the pure simulation underneath.
 """
 
-from sitl_mock.faults import BatteryDrop, FaultConfig, FaultModel
+from sitl_mock.faults import BatteryDrop, Failsafe, FaultConfig, FaultModel
 from sitl_mock.items import LandedState
 from sitl_mock.server import MockFleet
 from sitl_mock.transport import (
@@ -21,6 +21,7 @@ __all__ = [
     "BatteryDrop",
     "ConnectionSpec",
     "ConnectionStringError",
+    "Failsafe",
     "FaultConfig",
     "FaultModel",
     "Kinematics",

@@ -5,6 +5,12 @@ follows ArduCopter (arm in GUIDED, MISSION_START takes off into the mission,
 auto-disarm after landing), `RoverAutopilot` follows ArduRover (AUTO starts
 driving, NAV_TAKEOFF/NAV_LAND are skipped, holds at the mission's end).
 The autopilot steers its vehicle through the `World`; it never moves it itself.
+
+Like ArduPilot after boot, it has no position estimate until `ready_at_s`
+(simulated): arming is refused with "Arm: Need Position Estimate" (4.5.7 SITL
+says so, with other "Arm:" texts, for its first seconds), and once ready it says
+"EKF3 IMU0 is using GPS". A failsafe (`failsafe`) switches mode the way
+ArduCopter's announce_failsafe reports it: "GCS Failsafe", then RTL.
 """
 
 from __future__ import annotations
@@ -93,6 +99,8 @@ class Autopilot:
         self._running = False
         self._leg: Leg | None = None
         self.t = 0.0
+        self.ready_at_s = 0.0  # no position estimate (GPS fix, EKF) before this time
+        self._said_ready = False
 
     # Hooks a vehicle type overrides ------------------------------------------
 
@@ -117,6 +125,11 @@ class Autopilot:
     @property
     def vehicle(self) -> SimVehicle:
         return self.world.vehicles[self.vehicle_id]
+
+    @property
+    def ready(self) -> bool:
+        """Whether it has a position estimate (and so may arm)."""
+        return self.t >= self.ready_at_s
 
     @property
     def base_mode(self) -> int:
@@ -177,7 +190,7 @@ class Autopilot:
             return self._disarm(force)
         if self.armed:
             return MavResult.ACCEPTED
-        problem = None if force else self.can_arm()
+        problem = None if force else self._arm_problem()
         if problem is None and self.vehicle.empty:
             problem = "battery empty"
         if problem is not None:
@@ -186,6 +199,11 @@ class Autopilot:
         self.armed = True
         self.say("Arming motors")
         return MavResult.ACCEPTED
+
+    def _arm_problem(self) -> str | None:
+        if not self.ready:
+            return "Need Position Estimate"
+        return self.can_arm()
 
     def _disarm(self, force: bool) -> MavResult:
         if not self.armed:
@@ -253,6 +271,24 @@ class Autopilot:
     def takeoff(self, altitude_m: float) -> MavResult:
         return MavResult.UNSUPPORTED
 
+    def failsafe(self, custom_mode: int, reason: str) -> None:
+        """A failsafe fires (the fault knob): say so as ArduCopter's announce_failsafe does,
+        "<reason> Failsafe", and switch to `custom_mode`; disarmed it only says so, and a
+        copter armed on the ground disarms ("<reason> Failsafe - Disarming")."""
+        v = self.vehicle
+        if self.armed and v.is_uav and v.on_ground:
+            self.say(f"{reason} Failsafe - Disarming", Severity.WARNING)
+            self.disarm()
+            return
+        self.say(f"{reason} Failsafe", Severity.WARNING)
+        if self.armed and custom_mode != self.custom_mode:
+            self.custom_mode = custom_mode
+            self.enter_mode(custom_mode)
+
+    def reset_battery(self, fraction: float) -> None:
+        """MAV_CMD_BATTERY_RESET: the pack now holds `fraction` of its capacity."""
+        self.world.set_charge(self.vehicle_id, fraction)
+
     def land(self, lat_lon: tuple[float, float] | None) -> MavResult:
         return MavResult.UNSUPPORTED
 
@@ -300,6 +336,9 @@ class Autopilot:
     def update(self, t: float) -> None:
         """Advance the mode's state machine at simulated time `t` (before `World.step`)."""
         self.t = t
+        if self.ready_at_s > 0 and self.ready and not self._said_ready:
+            self._said_ready = True
+            self.say("EKF3 IMU0 is using GPS")
         if self.custom_mode == self.auto_mode and self._running and self.armed:
             self._run_mission()
         else:

@@ -10,7 +10,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from sitl_mock.faults import BatteryDrop, FaultConfig
+from sitl_mock.faults import BatteryDrop, Failsafe, FaultConfig
 from sitl_mock.server import MockFleet
 from sitl_mock.transport import TransportError
 from vehicle_models.fleet import FleetConfigError, load_fleet
@@ -50,6 +50,18 @@ def _battery_drop(text: str) -> tuple[str, BatteryDrop]:
         return vehicle, BatteryDrop(float(at), float(fraction))
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"{text}: expected VEHICLE:T_S:FRACTION ({exc})") from exc
+
+
+def _failsafe(text: str) -> tuple[str, Failsafe]:
+    try:
+        vehicle, at, mode, *reason = text.split(":")
+        if len(reason) > 1:
+            raise ValueError("too many fields")
+        return vehicle, Failsafe(float(at), mode.upper(), *reason)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"{text}: expected VEHICLE:T_S:MODE[:REASON] ({exc})"
+        ) from exc
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,6 +125,23 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="VEHICLE:T_S:FRACTION",
         help="at simulated T_S the vehicle's battery loses FRACTION of its capacity (repeatable)",
     )
+    faults.add_argument(
+        "--ekf-ready",
+        type=float,
+        default=0.0,
+        metavar="T_S",
+        help="no position estimate (and arming refused, 'Arm: Need Position Estimate') before "
+        "simulated T_S, as ArduPilot just after boot (default 0)",
+    )
+    faults.add_argument(
+        "--failsafe",
+        type=_failsafe,
+        action="append",
+        default=[],
+        metavar="VEHICLE:T_S:MODE[:REASON]",
+        help="at simulated T_S a failsafe switches the vehicle to MODE (RTL, LAND...) and says "
+        "'REASON Failsafe' (default REASON: GCS) (repeatable)",
+    )
     p.add_argument("--log-level", default="WARNING", help="logging level (default WARNING)")
     return p
 
@@ -121,6 +150,7 @@ def _faults(args: argparse.Namespace, vehicle_ids: list[str]) -> dict[str, Fault
     out = {}
     for vid in vehicle_ids:
         drops = tuple(d for name, d in args.battery_drop if name == vid)
+        failsafes = tuple(f for name, f in args.failsafe if name == vid)
         out[vid] = FaultConfig(
             loss_in=args.loss if args.loss_in is None else args.loss_in,
             loss_out=args.loss if args.loss_out is None else args.loss_out,
@@ -128,6 +158,8 @@ def _faults(args: argparse.Namespace, vehicle_ids: list[str]) -> dict[str, Fault
             link_cut=tuple(args.link_cut) if args.link_cut else None,
             reject_upload=args.reject_uploads,
             battery_drops=drops,
+            ekf_ready_s=args.ekf_ready,
+            failsafes=failsafes,
         )
     return out
 
@@ -157,9 +189,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     try:
         config = load_fleet(args.fleet)
-        unknown = {name for name, _ in args.battery_drop} - {v.id for v in config.vehicles}
-        if unknown:
-            raise FleetConfigError(f"--battery-drop: unknown vehicle {sorted(unknown)[0]!r}")
+        ids = {v.id for v in config.vehicles}
+        for flag, given in (("--battery-drop", args.battery_drop), ("--failsafe", args.failsafe)):
+            unknown = {name for name, _ in given} - ids
+            if unknown:
+                raise FleetConfigError(f"{flag}: unknown vehicle {sorted(unknown)[0]!r}")
         fleet = MockFleet(
             config,
             speedup=args.speedup,

@@ -60,6 +60,7 @@ class CommandHandler:
             MavCmd.REQUEST_AUTOPILOT_CAPABILITIES: self._request(
                 mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
             ),
+            MavCmd.BATTERY_RESET: self._battery_reset,
         }
 
     def run(self, cmd: Command) -> MavResult:
@@ -97,6 +98,15 @@ class CommandHandler:
         if cmd.frame in AMSL_FRAMES:
             alt -= self.autopilot.frame.alt0
         return self.autopilot.reposition(where[0], where[1], alt, cmd.param(1))
+
+    def _battery_reset(self, cmd: Command) -> MavResult:
+        # MAV_CMD_BATTERY_RESET: param1 battery mask, param2 remaining %. As 4.5.7 SITL: mask
+        # bit 0 (1, 0xFF) sets the one pack; any other mask (0, 2) is ACCEPTED and changes
+        # nothing, so only telemetry can confirm it.
+        mask, percent = int(cmd.param(1)), min(100.0, max(0.0, cmd.param(2)))
+        if mask & 1:
+            self.autopilot.reset_battery(percent / 100.0)
+        return MavResult.ACCEPTED
 
     def _set_mission_current(self, cmd: Command) -> MavResult:
         ok = self.autopilot.set_current(int(cmd.param(1)))

@@ -100,12 +100,12 @@ class CopterAutopilot(Autopilot):
         return MavResult.ACCEPTED
 
     def land(self, lat_lon: tuple[float, float] | None) -> MavResult:
-        """MAV_CMD_NAV_LAND: LAND mode, first flying over `lat_lon` if one is given."""
-        self.set_mode(self.land_mode)
-        if lat_lon is not None and not self.vehicle.on_ground:
-            x, y, _ = self.xyz_of(lat_lon[0], lat_lon[1], 0.0)
-            self.world.land(self.vehicle_id, x, y, speed_mps=self.cruise_mps)
-        return MavResult.ACCEPTED
+        """MAV_CMD_NAV_LAND as a command: LAND mode, landing where the copter is.
+
+        ArduCopter ignores the command's position (4.5.7 SITL, asked to land 100 m away,
+        touched down 0.3 m from where it was); a mission's NAV_LAND does fly there first.
+        """
+        return self.set_mode(self.land_mode)
 
     def update_mode(self) -> None:
         if self.custom_mode == self.rtl_mode and not self.vehicle.on_ground:

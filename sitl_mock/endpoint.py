@@ -21,6 +21,7 @@ from sitl_mock.commands import CommandHandler, decode_command
 from sitl_mock.faults import FaultConfig, FaultModel
 from sitl_mock.items import ItemReached, MavResult, StatusText
 from sitl_mock.mission import MissionServer
+from sitl_mock.params import ParamServer, default_params
 from sitl_mock.telemetry import TelemetryBuilder, TelemetryScheduler
 
 __all__ = ["Link", "VehicleEndpoint"]
@@ -61,6 +62,7 @@ class VehicleEndpoint:
         self.system_id = system_id
         self.autopilot = autopilot
         self.faults = faults or FaultModel(FaultConfig(), 0, system_id)
+        autopilot.ready_at_s = self.faults.config.ekf_ready_s
         self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=MAV_COMP_ID_AUTOPILOT1)
         self.mav.robust_parsing = True
         self.scheduler = TelemetryScheduler(rate_hz)
@@ -73,6 +75,7 @@ class VehicleEndpoint:
             max_retries=mission_retries,
             clock=clock,
         )
+        self.params = ParamServer(default_params(autopilot, system_id), self.send)
         self._requested: list[int] = []  # MAV_CMD_REQUEST_MESSAGE: sent right after the ACK
         self.commands = CommandHandler(
             autopilot, self.scheduler, self.builder, self._requested.append, self.send
@@ -140,8 +143,8 @@ class VehicleEndpoint:
             self.scheduler.set_stream(msg.req_stream_id, float(rate))
         elif msg_id == M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT:
             self._position_target(msg)
-        elif not self.mission.handle(msg):
-            return  # HEARTBEAT, PARAM_*, TIMESYNC...: not served by this mock
+        elif not (self.params.handle(msg) or self.mission.handle(msg)):
+            return  # HEARTBEAT, TIMESYNC...: not served by this mock
         self._requested_out()
 
     def _ack(self, command: int, result: MavResult, msg: mavlink.MAVLink_message) -> None:
@@ -223,3 +226,4 @@ class VehicleEndpoint:
     def set_faults(self, config: FaultConfig, seed: int = 0) -> None:
         self.faults = FaultModel(config, seed, self.system_id)
         self.mission.faults = self.faults
+        self.autopilot.ready_at_s = config.ekf_ready_s

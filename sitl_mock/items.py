@@ -25,6 +25,7 @@ __all__ = [
     "Severity",
     "StatusText",
     "command_name",
+    "has_location",
 ]
 
 M = mavlink
@@ -92,6 +93,7 @@ class MavCmd(enum.IntEnum):
     SET_MESSAGE_INTERVAL = M.MAV_CMD_SET_MESSAGE_INTERVAL
     REQUEST_MESSAGE = M.MAV_CMD_REQUEST_MESSAGE
     REQUEST_AUTOPILOT_CAPABILITIES = M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+    BATTERY_RESET = M.MAV_CMD_BATTERY_RESET
 
 
 def command_name(command: int) -> str:
@@ -100,6 +102,12 @@ def command_name(command: int) -> str:
     if entry is None or entry.name.endswith("_ENUM_END"):
         return f"MAV_CMD {int(command)}"
     return f"{entry.name} ({int(command)})"
+
+
+def has_location(command: int) -> bool:
+    """Whether MAV_CMD `command` carries a location (common.xml's hasLocation): ArduPilot
+    stores a command without one with frame 0 and no coordinates."""
+    return bool(getattr(M.enums["MAV_CMD"].get(int(command)), "has_location", False))
 
 
 MISSION_COMMANDS: frozenset[int] = frozenset(

@@ -1,12 +1,21 @@
-"""The MAVLink mission microservice, vehicle side (as ArduPilot serves it).
+"""The MAVLink mission microservice, vehicle side (as ArduPilot 4.5 serves it).
 
-Upload: MISSION_COUNT -> MISSION_REQUEST_INT (seq) -> MISSION_ITEM_INT / MISSION_ITEM
--> ... -> MISSION_ACK. An item that does not arrive within `retry_s` (wall clock)
-is requested again, up to `max_retries` times, then the upload is cancelled
-with MAV_MISSION_OPERATION_CANCELLED. Download: MISSION_REQUEST_LIST ->
-MISSION_COUNT -> MISSION_REQUEST_INT -> MISSION_ITEM_INT ... <- MISSION_ACK.
-Item 0 is home, as in ArduPilot: it is downloaded as the current home and
-ignored on upload.
+Upload: MISSION_COUNT -> MISSION_REQUEST (seq; the legacy request, as ArduPilot 4.5
+asks) -> MISSION_ITEM_INT / MISSION_ITEM -> ... -> MISSION_ACK. A legacy MISSION_ITEM
+is accepted with a warning, once per upload, in ArduPilot's words: "got MISSION_ITEM;
+GCS should send MISSION_ITEM_INT". An item that does not arrive within `retry_s`
+(wall clock) is requested again, up to `max_retries` times, then the upload is
+cancelled with MAV_MISSION_OPERATION_CANCELLED.
+
+Download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT ->
+MISSION_ITEM_INT ... <- MISSION_ACK (a legacy MISSION_REQUEST gets MISSION_ITEM and
+ArduPilot's "got MISSION_REQUEST; use MISSION_REQUEST_INT!", once per download).
+
+Stored as ArduPilot stores it (measured on 4.5.7 SITL): a command without a location
+(DO_CHANGE_SPEED, NAV_DELAY...) keeps no frame and no coordinates and comes back
+with frame 0 (MAV_FRAME_GLOBAL), x = y = z = 0; parameters are the float32 the wire
+carried. Item 0 is home: downloaded as the current home (frame 0, altitude above
+mean sea level) and ignored on upload.
 """
 
 from __future__ import annotations
@@ -14,14 +23,21 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_mock.autopilot import Autopilot
 from sitl_mock.faults import FaultModel
-from sitl_mock.items import MISSION_COMMANDS, MavCmd, MavFrame, MissionItem, Severity
+from sitl_mock.items import (
+    MISSION_COMMANDS,
+    MavCmd,
+    MavFrame,
+    MissionItem,
+    Severity,
+    has_location,
+)
 
 __all__ = ["MissionAck", "MissionServer"]
 
@@ -39,20 +55,14 @@ POSITION_FRAMES = frozenset(
         MavFrame.GLOBAL_RELATIVE_ALT_INT,
     }
 )
-POSITIONED = frozenset(
-    {
-        MavCmd.NAV_WAYPOINT,
-        MavCmd.NAV_LOITER_UNLIM,
-        MavCmd.NAV_LOITER_TIME,
-        MavCmd.NAV_LAND,
-        MavCmd.NAV_TAKEOFF,
-    }
-)
 INT_FRAME = {
     MavFrame.GLOBAL: MavFrame.GLOBAL_INT,
     MavFrame.GLOBAL_RELATIVE_ALT: MavFrame.GLOBAL_RELATIVE_ALT_INT,
 }
 FLOAT_FRAME = {v: k for k, v in INT_FRAME.items()}  # legacy MISSION_ITEM spells them so
+# ArduPilot's words (GCS_Common.cpp, 4.5), each said once per transfer.
+LEGACY_ITEM_WARNING = "got MISSION_ITEM; GCS should send MISSION_ITEM_INT"
+LEGACY_REQUEST_WARNING = "got MISSION_REQUEST; use MISSION_REQUEST_INT!"
 
 
 class MissionAck:
@@ -78,6 +88,7 @@ class _Upload:
     items: list[MissionItem] = field(default_factory=list)
     last_io: float = 0.0
     retries: int = 0
+    warned: bool = False  # about a legacy MISSION_ITEM
 
     @property
     def expected(self) -> int:
@@ -107,6 +118,7 @@ class MissionServer:
         self._clock = clock
         self._upload: _Upload | None = None
         self._last_upload: tuple[tuple[int, int], int] | None = None  # peer, count
+        self._download_warned = False  # about a legacy MISSION_REQUEST, this download
         self.rerequests = 0  # how many items were requested again (for tests and logs)
 
     @property
@@ -122,8 +134,9 @@ class MissionServer:
 
     def _request(self, up: _Upload) -> None:
         up.last_io = self._clock()
+        # ArduPilot 4.5 asks for upload items with the legacy MISSION_REQUEST.
         self._send(
-            mavlink.MAVLink_mission_request_int_message(
+            mavlink.MAVLink_mission_request_message(
                 up.peer[0], up.peer[1], up.expected, MISSION_TYPE_MISSION
             )
         )
@@ -194,13 +207,16 @@ class MissionServer:
             self._ack(peer, MissionAck.INVALID_SEQUENCE)
             self._request(up)
             return
+        if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_ITEM and not up.warned:
+            up.warned = True
+            self.autopilot.say(LEGACY_ITEM_WARNING, Severity.WARNING)
         item = _decode_item(msg)
         problem = _check_item(item)
         if problem is not None:
             self._upload = None
             self._ack(peer, problem)
             return
-        up.items.append(item)
+        up.items.append(_stored(item))
         up.retries = 0
         if up.expected == up.count:
             self._finish(peer, up.items)
@@ -223,6 +239,7 @@ class MissionServer:
         elif mission_type != MISSION_TYPE_MISSION:
             self._ack(peer, MissionAck.UNSUPPORTED, mission_type)
         else:
+            self._download_warned = False
             count = max(1, len(self.autopilot.mission))
             self._send(
                 mavlink.MAVLink_mission_count_message(peer[0], peer[1], count, MISSION_TYPE_MISSION)
@@ -240,6 +257,9 @@ class MissionServer:
         it = items[msg.seq]
         current = int(it.seq == self.autopilot.current_seq)
         if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST:
+            if not self._download_warned:
+                self._download_warned = True
+                self.autopilot.say(LEGACY_REQUEST_WARNING, Severity.WARNING)
             legacy_frame = FLOAT_FRAME.get(it.frame, it.frame)
             reply: mavlink.MAVLink_message = mavlink.MAVLink_mission_item_message(
                 peer[0], peer[1], it.seq, legacy_frame, it.command, current, it.autocontinue,
@@ -258,7 +278,7 @@ class MissionServer:
         """The stored mission with item 0 replaced by the current home, as ArduPilot does."""
         lat, lon, alt = self.autopilot.home
         home = MissionItem(
-            0, MavFrame.GLOBAL_INT, MavCmd.NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
+            0, MavFrame.GLOBAL, MavCmd.NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
             round(lat * 1e7), round(lon * 1e7), alt,
         )  # fmt: skip
         return [home, *self.autopilot.mission[1:]]
@@ -318,9 +338,17 @@ def _check_item(item: MissionItem) -> int | None:
         return None  # home: stored, never flown
     if item.command not in MISSION_COMMANDS:
         return MissionAck.UNSUPPORTED
-    needs_position = item.command in POSITIONED
+    needs_position = has_location(item.command)
     if needs_position and item.frame not in POSITION_FRAMES:
         return MissionAck.UNSUPPORTED_FRAME
     if not needs_position and item.frame not in POSITION_FRAMES | {MavFrame.MISSION}:
         return MissionAck.UNSUPPORTED_FRAME
     return None
+
+
+def _stored(item: MissionItem) -> MissionItem:
+    """The item as ArduPilot keeps it: a command without a location loses frame and
+    coordinates (it comes back with frame 0, x = y = z = 0)."""
+    if item.seq == 0 or has_location(item.command):
+        return item
+    return replace(item, frame=MavFrame.GLOBAL, x=0, y=0, z=0.0)

@@ -81,7 +81,9 @@ class MockFleet:
             ap = make_autopilot(v.id, self.world, self.frame)
             self.autopilots[v.id] = ap
             sysid = config.system_id(v)
-            model = FaultModel(self._faults_for(v.id, faults), seed, sysid)
+            fault_config = self._faults_for(v.id, faults)
+            _check_failsafes(v.id, ap, fault_config)
+            model = FaultModel(fault_config, seed, sysid)
             self.endpoints[v.id] = VehicleEndpoint(
                 sysid,
                 ap,
@@ -173,6 +175,7 @@ class MockFleet:
 
     def set_faults(self, vehicle_id: str, faults: FaultConfig) -> None:
         """Replace a vehicle's fault knobs while running (reseeded from the fleet seed)."""
+        _check_failsafes(vehicle_id, self.autopilots[vehicle_id], faults)
         self.endpoints[vehicle_id].set_faults(faults, self.seed)
 
     async def wait_until(self, predicate: Predicate, timeout: float) -> None:
@@ -201,6 +204,13 @@ class MockFleet:
             for event in self.world.drain_events():
                 self.autopilots[event.vehicle_id].on_world_event(event)
             self._battery_faults()
+            self._failsafes()
+
+    def _failsafes(self) -> None:
+        for vid, endpoint in self.endpoints.items():
+            ap = self.autopilots[vid]
+            for failsafe in endpoint.faults.due_failsafes(self.world.t):
+                ap.failsafe(ap.modes[failsafe.mode], failsafe.reason)
 
     def _battery_faults(self) -> None:
         for vid, endpoint in self.endpoints.items():
@@ -234,3 +244,13 @@ class MockFleet:
         for predicate, fut in self._waiters:
             if not fut.done() and predicate(self.world):
                 fut.set_result(None)
+
+
+def _check_failsafes(vehicle_id: str, autopilot: Autopilot, faults: FaultConfig) -> None:
+    for failsafe in faults.failsafes:
+        if failsafe.mode not in autopilot.modes:
+            kinds = ", ".join(autopilot.modes)
+            raise ValueError(
+                f"faults of {vehicle_id}: failsafe mode {failsafe.mode!r} is not one of its "
+                f"modes ({kinds})"
+            )

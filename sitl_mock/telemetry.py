@@ -32,6 +32,7 @@ STREAMS: dict[int, tuple[int, ...]] = {
         M.MAVLINK_MSG_ID_SYSTEM_TIME,
         M.MAVLINK_MSG_ID_BATTERY_STATUS,
         M.MAVLINK_MSG_ID_HOME_POSITION,
+        M.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
     ),
 }
 # Rates of a SITL vehicle after a GCS stream request (MAVProxy's defaults), in Hz.
@@ -61,6 +62,18 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
     | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
+# EKF_STATUS_REPORT.flags of 4.5.7 SITL before its EKF uses GPS, and once it does.
+EKF_FLAGS_BOOTING = 0xA7
+EKF_FLAGS_READY = (
+    M.EKF_ATTITUDE
+    | M.EKF_VELOCITY_HORIZ
+    | M.EKF_VELOCITY_VERT
+    | M.EKF_POS_HORIZ_REL
+    | M.EKF_POS_HORIZ_ABS
+    | M.EKF_POS_VERT_ABS
+    | M.EKF_PRED_POS_HORIZ_REL
+    | M.EKF_PRED_POS_HORIZ_ABS
+)  # 0x33f
 FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL  # 4.5.0
 UINT16_MAX = 65535
 
@@ -132,6 +145,7 @@ class TelemetryBuilder:
             M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
             M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self.ekf_status_report,
         }
 
     def can_build(self, msg_id: int) -> bool:
@@ -180,6 +194,8 @@ class TelemetryBuilder:
     def sys_status(self, t: float) -> mavlink.MAVLink_message:
         mv, ca, pct = self._battery_numbers()
         health = SENSORS & ~M.MAV_SYS_STATUS_SENSOR_BATTERY if self.v.empty else SENSORS
+        if not self.autopilot.ready:
+            health &= ~(M.MAV_SYS_STATUS_PREARM_CHECK | M.MAV_SYS_STATUS_SENSOR_GPS)
         return M.MAVLink_sys_status_message(
             SENSORS, SENSORS, health, 200, mv, ca, pct, 0, 0, 0, 0, 0, 0,
         )  # fmt: skip
@@ -226,10 +242,17 @@ class TelemetryBuilder:
     def gps_raw_int(self, t: float) -> mavlink.MAVLink_message:
         v = self.v
         lat, lon = self._latlon_e7()
+        ready = self.autopilot.ready
+        fix = M.GPS_FIX_TYPE_3D_FIX if ready else M.GPS_FIX_TYPE_NO_FIX
         return M.MAVLink_gps_raw_int_message(
-            int(t * 1e6), M.GPS_FIX_TYPE_3D_FIX, lat, lon, round((self.frame.alt0 + v.z) * 1000.0),
-            121, 200, round(v.ground_speed_mps * 100.0), round(v.heading_deg * 100.0) % 36000, 10,
+            int(t * 1e6), fix, lat, lon, round((self.frame.alt0 + v.z) * 1000.0),
+            121, 200, round(v.ground_speed_mps * 100.0), round(v.heading_deg * 100.0) % 36000,
+            10 if ready else 0,
         )  # fmt: skip
+
+    def ekf_status_report(self, t: float) -> mavlink.MAVLink_message:
+        flags = EKF_FLAGS_READY if self.autopilot.ready else EKF_FLAGS_BOOTING
+        return M.MAVLink_ekf_status_report_message(flags, 0.02, 0.02, 0.02, 0.02, 0.0, 0.0)
 
     def attitude(self, t: float) -> mavlink.MAVLink_message:
         yaw = math.radians(self.v.heading_deg)

@@ -43,6 +43,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+CLOSE_TIMEOUT_S = 2.0  # how long closing waits for clients to take their last packets
+
 Receiver = Callable[[bytes], None]
 
 
@@ -135,12 +137,20 @@ class TcpServerLink:
                 client.write(data)
 
     async def close(self) -> None:
-        for client in list(self.clients):
+        clients = list(self.clients)
+        for client in clients:
             client.close()
         self.clients.clear()
         if self._server is not None:
             self._server.close()
-            await self._server.wait_closed()
+            # From Python 3.12 wait_closed also waits for every connection to end, and a
+            # client that stopped reading never lets its buffered telemetry drain: bounded.
+            try:
+                async with asyncio.timeout(CLOSE_TIMEOUT_S):
+                    await self._server.wait_closed()
+            except TimeoutError:
+                for client in clients:
+                    client.abort()
 
 
 class _Datagram(asyncio.DatagramProtocol):

@@ -5,6 +5,11 @@ Autopilots steer vehicles through `goto` / `takeoff` / `land` / `hold`; the
 world moves them, integrates energy by the paper's power curves and decides
 docking, pad allocation and charging.
 
+A UAV docked on a UGV rides along with it, unless the fleet's rules say UGVs do not
+carry UAVs (`rules.ugv_carries_uavs: false`, as in ArduPilot SITL, where two simulations
+do not touch): then it stays where it landed, and once the UGV has driven beyond the dock
+radius it stands on the ground off-pad and no longer charges.
+
 Energy per step is exact for the piecewise-constant motion the world models:
 a leg that ends inside a step is charged Pe(v) up to the arrival instant and
 Pe(0) (hover, or the UGV's idle draw) after it.
@@ -38,6 +43,7 @@ class EventKind(enum.Enum):
     TOOK_OFF = "took_off"
     LANDED = "landed"
     DOCKED = "docked"
+    LEFT_BEHIND = "left_behind"
     CHARGING = "charging"
     FORCED_LANDING = "forced_landing"
     UGV_EMPTY = "ugv_empty"
@@ -70,6 +76,14 @@ class BatteryModel:
 
     def voltage(self, soc: float) -> float:
         return self.v_empty + (self.v_full - self.v_empty) * min(1.0, max(0.0, soc))
+
+    def charge_c(self, battery_j: float, soc_from: float, soc_to: float) -> float:
+        """Coulombs drawn taking the pack from `soc_from` down to `soc_to`: the integral
+        of dE / V(SoC), which is what `World` counts as energy is spent."""
+        a, b = self.v_empty, self.v_full - self.v_empty
+        if b == 0.0:
+            return battery_j * (soc_from - soc_to) / a
+        return battery_j / b * math.log((a + b * soc_from) / (a + b * soc_to))
 
 
 UAV_BATTERY = BatteryModel(v_empty=19.8, v_full=25.2, chemistry=mavlink.MAV_BATTERY_TYPE_LIPO)
@@ -285,6 +299,13 @@ class World:
         v.guidance = Guidance(tx, ty, 0.0, min(speed, v.max_speed_mps), land=True)
         v.landed_state = LandedState.LANDING
 
+    def set_charge(self, vehicle_id: str, soc: float) -> None:
+        """The pack holds `soc` of its capacity now, charge drawn as if spent from full."""
+        v = self.vehicles[vehicle_id]
+        soc = min(1.0, max(0.0, soc))
+        v.energy_j = soc * v.battery_j
+        v.consumed_c = v.battery.charge_c(v.battery_j, 1.0, soc)
+
     def drain(self, vehicle_id: str, energy_j: float, reason: str = "battery fault") -> None:
         """A sudden loss of stored energy (the battery fault knob)."""
         v = self.vehicles[vehicle_id]
@@ -444,10 +465,21 @@ class World:
         v.charge_power_w = 0.0
 
     def _follow_carrier(self, v: SimVehicle) -> None:
-        if v.docked_on is not None:
-            ugv = self.vehicles[v.docked_on]
+        if v.docked_on is None:
+            return
+        ugv = self.vehicles[v.docked_on]
+        rules = self.config.rules
+        if rules.ugv_carries_uavs:
             v.x, v.y = ugv.x, ugv.y
             v.vx, v.vy = ugv.vx, ugv.vy
+            return
+        # Not carried (SITL): it stays where it landed; a UGV gone beyond the dock radius
+        # leaves it on the ground off-pad, where it no longer charges.
+        v.vx = v.vy = 0.0
+        if math.hypot(ugv.x - v.x, ugv.y - v.y) > rules.dock_radius_m:
+            host = v.docked_on
+            self._leave_site(v)
+            self._emit(v, EventKind.LEFT_BEHIND, f"Left behind: {host} drove away")
 
     def _charge_uav(self, v: SimVehicle, dt: float) -> None:
         was_charging = v.charging

@@ -1,11 +1,12 @@
-"""The bridge's MAVLink layer: links, mission and command clients, telemetry, tlogs.
+"""The bridge's MAVLink layer: links, mission, command and parameter clients, telemetry,
+what the autopilot says (STATUSTEXT, mode changes), pre-flight facts, tlogs.
 
 from gcs_bridge.mavlink import MavlinkLink, Vehicle, MissionItem
 
 async with MavlinkLink("tcp:127.0.0.1:5760", target_system=1) as link:
     async with Vehicle(link, vehicle_id="uav1") as uav:
         await uav.set_mode("GUIDED")
-        await uav.arm()
+        await uav.arm()  # asked again after a refusal; CommandRejected carries the reason
 """
 
 from gcs_bridge.mavlink.autopilot import (
@@ -19,9 +20,17 @@ from gcs_bridge.mavlink.autopilot import (
     autopilot_for,
 )
 from gcs_bridge.mavlink.codec import MavlinkCodec
-from gcs_bridge.mavlink.commands import CommandAck, CommandClient, MavFrame, MavResult
+from gcs_bridge.mavlink.commands import (
+    REFUSAL_BACKOFF,
+    CommandAck,
+    CommandClient,
+    MavFrame,
+    MavResult,
+    retry_refusals,
+)
 from gcs_bridge.mavlink.errors import (
     CommandError,
+    CommandNotConfirmed,
     CommandRejected,
     CommandTimeout,
     ConnectionStringError,
@@ -43,7 +52,18 @@ from gcs_bridge.mavlink.link import (
     LinkState,
     MavlinkLink,
 )
-from gcs_bridge.mavlink.mission import MissionClient, MissionItem, MissionResult
+from gcs_bridge.mavlink.mission import MissionClient, MissionItem, MissionResult, has_location
+from gcs_bridge.mavlink.modes import ModeChange
+from gcs_bridge.mavlink.params import ParamClient, Params
+from gcs_bridge.mavlink.preflight import (
+    Finding,
+    Level,
+    MissionFacts,
+    PreflightReport,
+    build_report,
+    preflight_params,
+)
+from gcs_bridge.mavlink.statustext import Severity, StatusText
 from gcs_bridge.mavlink.telemetry import (
     BatteryState,
     ChargeState,
@@ -62,6 +82,7 @@ __all__ = [
     "ARDUROVER",
     "DEFAULT_RATES_HZ",
     "PX4",
+    "REFUSAL_BACKOFF",
     "UNKNOWN",
     "Autopilot",
     "Backoff",
@@ -70,13 +91,16 @@ __all__ = [
     "CommandAck",
     "CommandClient",
     "CommandError",
+    "CommandNotConfirmed",
     "CommandRejected",
     "CommandTimeout",
     "ConnectionSpec",
     "ConnectionStringError",
+    "Finding",
     "Heartbeat",
     "HeartbeatTimeout",
     "LandedState",
+    "Level",
     "LinkEvent",
     "LinkEventKind",
     "LinkLost",
@@ -88,18 +112,29 @@ __all__ = [
     "MavlinkLink",
     "MissionClient",
     "MissionError",
+    "MissionFacts",
     "MissionItem",
     "MissionMismatch",
     "MissionRejected",
     "MissionResult",
     "MissionTimeout",
+    "ModeChange",
     "ModeNotSupported",
+    "ParamClient",
+    "Params",
+    "PreflightReport",
+    "Severity",
+    "StatusText",
     "Telemetry",
     "TelemetryState",
     "TlogWriter",
     "TransportUnavailable",
     "Vehicle",
     "autopilot_for",
+    "build_report",
+    "has_location",
     "open_vehicle",
     "parse_connection",
+    "preflight_params",
+    "retry_refusals",
 ]

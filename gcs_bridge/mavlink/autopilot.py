@@ -3,9 +3,10 @@
 A flavour is chosen from a vehicle's HEARTBEAT (`autopilot` and `type`) by
 `autopilot_for`, with a generic ArduPilot and an unknown fallback, as in
 Skybrush's autopilot registry. It knows the flight mode numbers, how
-DO_SET_MODE spells a mode, whether mission item 0 is home, and whether the
-old REQUEST_DATA_STREAM groups are understood; the rest of the bridge asks
-the flavour instead of testing for a vendor.
+DO_SET_MODE spells a mode, whether mission item 0 is home, whether the old
+REQUEST_DATA_STREAM groups are understood, which mission item message it wants,
+what a NAV_LAND with a position does and how PARAM_VALUE carries integers; the
+rest of the bridge asks the flavour instead of testing for a vendor.
 """
 
 from __future__ import annotations
@@ -89,6 +90,20 @@ class Autopilot:
     home_is_item_0: bool = False
     hold_mode: str | None = None
     data_streams: bool = False  # understands REQUEST_DATA_STREAM (ArduPilot's stream groups)
+    # Answers a legacy MISSION_REQUEST with MISSION_ITEM_INT: ArduPilot 4.5 asks with
+    # MISSION_REQUEST yet warns "got MISSION_ITEM; GCS should send MISSION_ITEM_INT" (and
+    # float32 degrees lose ~0.2 m); only an autopilot we do not know is answered in kind.
+    mission_item_int: bool = False
+    # COMMAND_LONG NAV_LAND with a position flies there before landing. ArduCopter's lands
+    # where it is (measured on 4.5.7 SITL: 100 m from the point asked for), so the bridge
+    # flies it there first (GUIDED + DO_REPOSITION); a flavour that does go there is told
+    # the point and left to it.
+    land_flies_to_position: bool = False
+    land_mode: str | None = None  # the mode NAV_LAND switches to
+    rtl_mode: str | None = None  # the mode NAV_RETURN_TO_LAUNCH switches to
+    # PARAM_VALUE of an integer parameter carries its bytes in the float (PX4), not its value
+    # converted to a float (ArduPilot).
+    params_bytewise: bool = False
 
     def canonical(self, mode: str) -> str:
         upper = mode.strip().upper()
@@ -104,6 +119,11 @@ class Autopilot:
         if number is None:
             return None
         return (float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(number), 0.0)
+
+    def known_mode(self, mode: str) -> str | None:
+        """The canonical name of `mode` if this flavour has it, else None."""
+        name = self.canonical(mode)
+        return name if name in self.modes else None
 
     def mode_name(self, custom_mode: int) -> str:
         """The name of a HEARTBEAT custom_mode; `MODE(n)` for numbers this flavour does not know."""
@@ -151,6 +171,9 @@ ARDUCOPTER = Autopilot(
     home_is_item_0=True,
     hold_mode="LOITER",
     data_streams=True,
+    mission_item_int=True,
+    land_mode="LAND",
+    rtl_mode="RTL",
 )
 # Mode::Number of ArduRover (Rover/mode.h).
 _ROVER_MODES = _ardupilot_modes("ROVER_MODE", (
@@ -163,6 +186,8 @@ ARDUROVER = Autopilot(
     home_is_item_0=True,
     hold_mode="HOLD",
     data_streams=True,
+    mission_item_int=True,
+    rtl_mode="RTL",
 )
 # Mode::Number of ArduPlane (ArduPlane/mode.h).
 _PLANE_MODES = _ardupilot_modes("PLANE_MODE", (
@@ -177,9 +202,11 @@ ARDUPLANE = Autopilot(
     home_is_item_0=True,
     hold_mode="LOITER",
     data_streams=True,
+    mission_item_int=True,
+    rtl_mode="RTL",
 )
 # Another ArduPilot vehicle (Sub, Blimp, a tracker...): its modes are not ours to guess.
-ARDUPILOT = Autopilot("ArduPilot", home_is_item_0=True, data_streams=True)
+ARDUPILOT = Autopilot("ArduPilot", home_is_item_0=True, data_streams=True, mission_item_int=True)
 _PX4_ALIASES = {
     "AUTO": "AUTO.MISSION", "MISSION": "AUTO.MISSION", "HOLD": "AUTO.LOITER",
     "LOITER": "AUTO.LOITER", "GUIDED": "AUTO.LOITER", "RTL": "AUTO.RTL",
@@ -201,6 +228,13 @@ PX4 = Px4Autopilot(
     _frozen(_PX4_ALIASES),
     home_is_item_0=False,
     hold_mode="AUTO.LOITER",
+    mission_item_int=True,
+    # PX4's Land mode lands where the vehicle is too: "MAV_CMD_NAV_LAND switches to this mode
+    # and lands at the current position. Latitude, longitude, and altitude ... are ignored"
+    # (PX4 docs, PX4-Autopilot PR #27286), so land_flies_to_position stays False.
+    land_mode="AUTO.LAND",
+    rtl_mode="AUTO.RTL",
+    params_bytewise=True,
 )
 UNKNOWN = Autopilot("Unknown")
 

@@ -15,6 +15,7 @@ from vehicle_models.connection import ConnectionStringError
 
 __all__ = [
     "CommandError",
+    "CommandNotConfirmed",
     "CommandRejected",
     "CommandTimeout",
     "ConnectionStringError",
@@ -28,6 +29,7 @@ __all__ = [
     "ModeNotSupported",
     "TransportUnavailable",
     "mavlink_name",
+    "short_name",
 ]
 
 
@@ -52,25 +54,38 @@ class CommandError(MavlinkError):
 
 
 class CommandRejected(CommandError):
-    """The vehicle answered the command with a COMMAND_ACK result other than ACCEPTED."""
+    """The vehicle answered the command with a COMMAND_ACK result other than ACCEPTED.
 
-    def __init__(self, command: int, result: int) -> None:
+    `reason` is what the autopilot said about it in STATUSTEXT around the ACK (ArduPilot
+    explains a refused arm with "Arm: ..." / "PreArm: ..." texts), None if it said nothing.
+    """
+
+    def __init__(self, command: int, result: int, reason: str | None = None) -> None:
         self.command = command
         self.result = result
+        self.reason = reason
+        why = f" ({reason})" if reason else ""
         super().__init__(
-            f"{mavlink_name('MAV_CMD', command)} rejected: {mavlink_name('MAV_RESULT', result)}"
+            f"{short_name('MAV_CMD', command)} rejected: {short_name('MAV_RESULT', result)}{why}"
         )
+
+
+class CommandNotConfirmed(CommandError, TimeoutError):
+    """The vehicle accepted a command, but its telemetry did not show the effect in time.
+
+    SITL acknowledges MAV_CMD_BATTERY_RESET even when it changes nothing, and a copter told to
+    fly somewhere may never get there: an ACK alone confirms neither.
+    """
 
 
 class CommandTimeout(CommandError, TimeoutError):
-    """No COMMAND_ACK arrived after every attempt."""
+    """No COMMAND_ACK arrived after every attempt (or it stayed IN_PROGRESS too long)."""
 
-    def __init__(self, command: int, attempts: int) -> None:
+    def __init__(self, command: int, attempts: int, *, detail: str | None = None) -> None:
         self.command = command
         self.attempts = attempts
-        super().__init__(
-            f"{mavlink_name('MAV_CMD', command)}: no COMMAND_ACK after {attempts} attempts"
-        )
+        what = detail or f"no COMMAND_ACK after {attempts} attempts"
+        super().__init__(f"{mavlink_name('MAV_CMD', command)}: {what}")
 
 
 class ModeNotSupported(CommandError, ValueError):
@@ -99,7 +114,16 @@ class MissionTimeout(MissionError, TimeoutError):
 
 
 class MissionMismatch(MissionError):
-    """The mission downloaded to confirm an upload differs from what was uploaded."""
+    """The mission downloaded to confirm an upload differs from what was uploaded.
+
+    `seq` is the index of the first differing item in the uploaded list (None when the item
+    counts differ) and `command` its MAV_CMD.
+    """
+
+    def __init__(self, message: str, seq: int | None = None, command: int | None = None) -> None:
+        self.seq = seq
+        self.command = command
+        super().__init__(message)
 
 
 def mavlink_name(enum: str, value: int) -> str:
@@ -110,3 +134,13 @@ def mavlink_name(enum: str, value: int) -> str:
         return f"{entry.name} ({number})"
     name = getattr(value, "name", None)  # a member of ours this pymavlink does not know yet
     return f"{name} ({number})" if name else f"{enum} {number}"
+
+
+def short_name(enum: str, value: int) -> str:
+    """`value` of MAVLink enum `enum` by its bare name: "MAV_RESULT_DENIED", "MAV_CMD 31999"."""
+    number = int(value)
+    entry = mavlink.enums.get(enum, {}).get(number)
+    if entry is not None and not entry.name.endswith("_ENUM_END"):
+        return str(entry.name)
+    name = getattr(value, "name", None)
+    return f"{enum}_{name}" if name else f"{enum} {number}"

@@ -15,7 +15,8 @@ the link LOST when the vehicle's HEARTBEAT has been silent for
 UDP link keeps listening. Leaving the context cancels and awaits the task.
 
 Only the target system's messages come through, and of those only messages
-addressed to us or to everyone (target_system 0). Heartbeats with
+addressed to us or to everyone (target_system 0). STATUSTEXT is decoded here,
+chunks joined, into `StatusText` (`status_texts()`, `collect_status_texts()`). Heartbeats with
 autopilot = MAV_AUTOPILOT_INVALID (a gimbal, a companion computer, another
 ground station) are passed on but do not count as the vehicle being alive and
 do not choose its flavour.
@@ -40,6 +41,7 @@ from gcs_bridge.mavlink.autopilot import MAV_AUTOPILOT_INVALID, UNKNOWN, Autopil
 from gcs_bridge.mavlink.codec import MavlinkCodec
 from gcs_bridge.mavlink.errors import HeartbeatTimeout, LinkLost
 from gcs_bridge.mavlink.rates import DATA_STREAM_HZ, DEFAULT_RATES_HZ, resolve_rates
+from gcs_bridge.mavlink.statustext import StatusText, StatusTextDecoder
 from gcs_bridge.mavlink.streams import Feed, Message, Replies
 from gcs_bridge.mavlink.tlog import TlogWriter
 from gcs_bridge.mavlink.transport import (
@@ -179,6 +181,8 @@ class MavlinkLink:
         self._transport: Transport | None = None
         self._messages: set[Feed[Message]] = set()
         self._events: set[Feed[LinkEvent]] = set()
+        self._texts: set[Feed[StatusText]] = set()
+        self._text_decoder = StatusTextDecoder()
         self._replies: dict[int, list[Replies]] = {}
         self._heard = asyncio.Event()
         self._last_heard = 0.0
@@ -245,7 +249,7 @@ class MavlinkLink:
             self._transport = None
         self._state = LinkState.CLOSED
         self._fail_replies(LinkLost(f"{self.spec}: link closed"), everyone=True)
-        for feed in (*self._messages, *self._events):
+        for feed in (*self._messages, *self._events, *self._texts):
             feed.end()
         self._close_tlog()
 
@@ -327,6 +331,8 @@ class MavlinkLink:
         msg_id = msg.get_msgId()
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             self._on_heartbeat(msg)
+        elif msg_id == M.MAVLINK_MSG_ID_STATUSTEXT:
+            self._on_status_text(msg)
         for feed in self._messages:
             feed.put(msg)
         matched = False
@@ -356,6 +362,12 @@ class MavlinkLink:
         if self._needs_rates:
             self._needs_rates = False
             self._request_rates()
+
+    def _on_status_text(self, msg: Message) -> None:
+        for text in self._text_decoder.feed(msg, asyncio.get_running_loop().time()):
+            log.debug("%s: %s: %s", self.spec, text.severity.name, text.text)
+            for feed in self._texts:
+                feed.put(text)
 
     # Liveness ------------------------------------------------------------------------
 
@@ -446,6 +458,23 @@ class MavlinkLink:
     def events(self) -> AsyncIterator[LinkEvent]:
         """CONNECTED / LOST / RESTORED, from when iteration starts; ends when the link closes."""
         return self._iterate(self._events)
+
+    def status_texts(self) -> AsyncIterator[StatusText]:
+        """The vehicle's STATUSTEXT, chunks joined, from when iteration starts."""
+        return self._iterate(self._texts)
+
+    @contextlib.contextmanager
+    def collect_status_texts(self) -> Iterator[Feed[StatusText]]:
+        """The vehicle's texts from now on (registered at once, unlike an iterator's first
+        step) while the block runs: what a command waits on to learn why it was refused."""
+        feed: Feed[StatusText] = Feed(self._queue_size)
+        if self._state is LinkState.CLOSED:
+            feed.end()
+        self._texts.add(feed)
+        try:
+            yield feed
+        finally:
+            self._texts.discard(feed)
 
     async def _iterate(self, feeds: set[Feed[T]]) -> AsyncIterator[T]:
         feed: Feed[T] = Feed(self._queue_size)

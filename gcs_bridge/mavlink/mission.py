@@ -1,12 +1,24 @@
 """The mission microservice, ground side: upload, download to confirm, clear.
 
 Upload: MISSION_COUNT -> (MISSION_REQUEST_INT | MISSION_REQUEST) seq -> MISSION_ITEM_INT
-(or MISSION_ITEM, answering in kind) ... -> MISSION_ACK. The vehicle drives the
-transfer; the client answers every request, repeated or out of order, and when
-nothing arrives for `item_timeout` it sends its last packet again, at most
-`retries` times in a row (the count restarts whenever the vehicle asks for a
-new item). MAV_MISSION_INVALID_SEQUENCE is not fatal: ArduPilot sends it for
-an item that arrives twice and carries on.
+... -> MISSION_ACK. ArduPilot 4.5 asks with the legacy MISSION_REQUEST yet wants
+MISSION_ITEM_INT (answered with MISSION_ITEM it warns "got MISSION_ITEM; GCS should
+send MISSION_ITEM_INT", and float32 degrees lose ~0.2 m), so every flavour that takes
+MISSION_ITEM_INT (`Autopilot.mission_item_int`) gets it; only an unknown autopilot
+asking with MISSION_REQUEST gets MISSION_ITEM. The vehicle drives the transfer; the
+client answers every request, repeated or out of order, and when nothing arrives for
+`item_timeout` it sends its last packet again, at most `retries` times in a row (the
+count restarts whenever the vehicle asks for a new item). MAV_MISSION_INVALID_SEQUENCE
+is not fatal: ArduPilot sends it for an item that arrives twice and carries on. A
+transfer that makes no progress (a vehicle asking for the same item for ever) ends
+with MissionTimeout after the time a lossy but working link could need.
+
+Verification compares what the autopilot stores, not what was sent (`MissionItem.
+mismatch`): ArduPilot keeps no frame for a command without a location (DO_CHANGE_SPEED,
+NAV_DELAY come back with frame 0, no coordinates) and keeps its parameters as float32
+(15.952 comes back 15.95199966); it also keeps only some parameters of a command with a
+location (NAV_WAYPOINT's hold time as whole seconds, NAV_LAND's yaw), so those are
+compared by frame and position alone.
 
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT, then MISSION_REQUEST_INT for
 each item, then MISSION_ACK, with the same timeouts and retries.
@@ -30,11 +42,16 @@ from dataclasses import dataclass, replace
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_bridge.mavlink.commands import MavFrame
-from gcs_bridge.mavlink.errors import MissionMismatch, MissionRejected, MissionTimeout
+from gcs_bridge.mavlink.errors import (
+    MissionMismatch,
+    MissionRejected,
+    MissionTimeout,
+    short_name,
+)
 from gcs_bridge.mavlink.link import MavlinkLink
 from gcs_bridge.mavlink.streams import Message, Replies
 
-__all__ = ["MissionClient", "MissionItem", "MissionResult"]
+__all__ = ["MissionClient", "MissionItem", "MissionResult", "has_location"]
 
 log = logging.getLogger(__name__)
 
@@ -105,6 +122,23 @@ def _f32(value: float) -> float:
     return float(struct.unpack("<f", struct.pack("<f", value))[0])
 
 
+def _same_f32(a: float, b: float) -> bool:
+    """Equal as float32 (what MISSION_ITEM_INT carries), NaN equal to NaN."""
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return _f32(a) == _f32(b)
+
+
+def _differs(what: str, enum: str, ours: int, theirs: int) -> str:
+    return f"{what}: uploaded {short_name(enum, ours)}, vehicle holds {short_name(enum, theirs)}"
+
+
+def has_location(command: int) -> bool:
+    """Whether MAV_CMD `command` carries a location (common.xml's hasLocation)."""
+    entry = M.enums["MAV_CMD"].get(int(command))
+    return bool(getattr(entry, "has_location", False))
+
+
 @dataclass(frozen=True, slots=True)
 class MissionItem:
     """One mission item, independent of pymavlink.
@@ -150,15 +184,36 @@ class MissionItem:
             alt=_f32(self.alt),
         )
 
-    def same_place(self, other: MissionItem) -> bool:
-        """Same command, frame and position (to float32 precision): what verification checks."""
-        return (
-            self.command == other.command
-            and self.frame == other.frame
-            and abs(self.lat - other.lat) <= _LATLON_TOL_DEG
-            and abs(self.lon - other.lon) <= _LATLON_TOL_DEG
-            and abs(self.alt - other.alt) <= _ALT_TOL_M + 1e-6 * abs(self.alt)
-        )
+    def mismatch(self, stored: MissionItem) -> str | None:
+        """What differs between this uploaded item and the item the vehicle `stored`, or None.
+
+        Same command; a command with a location by frame and position (float32 precision
+        of legacy items: 1e-5 degrees, 1 mm + 1 ppm of altitude); any other by its float32
+        parameters p1..p4 (NaN equals NaN), whatever its frame and coordinates.
+        """
+        if self.command != stored.command:
+            return _differs("command", "MAV_CMD", self.command, stored.command)
+        if not has_location(self.command):
+            for name in ("p1", "p2", "p3", "p4"):
+                ours, theirs = getattr(self, name), getattr(stored, name)
+                if not _same_f32(ours, theirs):
+                    return f"{name}: uploaded {ours!r}, vehicle holds {theirs!r}"
+            return None
+        if self.frame != stored.frame:
+            return _differs("frame", "MAV_FRAME", self.frame, stored.frame)
+        if not (
+            abs(self.lat - stored.lat) <= _LATLON_TOL_DEG
+            and abs(self.lon - stored.lon) <= _LATLON_TOL_DEG
+            and abs(self.alt - stored.alt) <= _ALT_TOL_M + 1e-6 * abs(self.alt)
+        ):
+            ours = f"({self.lat:.7f}, {self.lon:.7f}, {self.alt:.3f})"
+            theirs = f"({stored.lat:.7f}, {stored.lon:.7f}, {stored.alt:.3f})"
+            return f"position: uploaded {ours}, vehicle holds {theirs}"
+        return None
+
+    def matches(self, stored: MissionItem) -> bool:
+        """The vehicle stores this item as uploaded (`mismatch` finds nothing)."""
+        return self.mismatch(stored) is None
 
 
 HOME_PLACEHOLDER = MissionItem(MAV_CMD_NAV_WAYPOINT, MavFrame.GLOBAL_INT)
@@ -257,12 +312,21 @@ class MissionClient:
     async def _upload(self, wire: list[MissionItem], item_timeout: float, retries: int) -> None:
         link = self.link
         ids = {*_REQUESTS, M.MAVLINK_MSG_ID_MISSION_ACK}
+        loop = asyncio.get_running_loop()
+        # Every item may need every retry on a lossy link; beyond that nothing is progressing.
+        bound = item_timeout * (retries + 1) * (len(wire) + 1)
+        give_up = loop.time() + bound
         with link.replies(ids, self._ours) as inbox:
             last = M.MAVLink_mission_count_message(*self._target, len(wire), self.mission_type)
             link.send(last)
             sent_final = not wire
             progress, misses = -1, 0
             while True:
+                if loop.time() > give_up:
+                    raise MissionTimeout(
+                        f"upload: {len(wire)} items not accepted after {bound:g} s"
+                        f" (the vehicle got to item {progress})"
+                    )
                 try:
                     msg = await inbox.get(item_timeout)
                 except TimeoutError:
@@ -283,7 +347,10 @@ class MissionClient:
                     continue
                 if seq > progress:
                     progress, misses = seq, 0
-                legacy = msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_REQUEST
+                legacy = (
+                    msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_REQUEST
+                    and not link.flavour.mission_item_int
+                )
                 last = encode_item(wire[seq], seq, self._target, self.mission_type, legacy=legacy)
                 link.send(last)
                 sent_final = sent_final or seq == len(wire) - 1
@@ -337,10 +404,18 @@ async def _exchange(
     timeout: float,
     retries: int,
 ) -> Message:
-    """Send `request` until a `wanted` reply arrives; a MISSION_ACK error raises MissionRejected."""
+    """Send `request` until a `wanted` reply arrives; a MISSION_ACK error raises MissionRejected.
+
+    MissionTimeout after `retries` silent `timeout`s, or after (1 + `retries`) * `timeout` s
+    of replies that are not the one wanted (late answers, ACKs of nothing).
+    """
+    loop = asyncio.get_running_loop()
+    give_up = loop.time() + timeout * (retries + 1)
     link.send(request)
     misses = 0
     while True:
+        if loop.time() > give_up:
+            raise MissionTimeout(f"no answer to {request.get_type()} among the vehicle's replies")
         try:
             msg = await inbox.get(timeout)
         except TimeoutError:
@@ -364,8 +439,10 @@ def _verify(sent: list[MissionItem], stored: list[MissionItem]) -> None:
     if len(sent) != len(stored):
         raise MissionMismatch(f"uploaded {len(sent)} items, vehicle holds {len(stored)}")
     for seq, (a, b) in enumerate(zip(sent, stored, strict=True)):
-        if not a.same_place(b):
-            raise MissionMismatch(f"item {seq}: uploaded {a}, vehicle holds {b}")
+        problem = a.mismatch(b)
+        if problem is not None:
+            name = short_name("MAV_CMD", a.command)
+            raise MissionMismatch(f"item {seq} ({name}): {problem}", seq, a.command)
 
 
 def _check(timeout: float, retries: int) -> None:

@@ -21,6 +21,9 @@ DEFAULT_RATES_HZ: Mapping[str | int, float] = MappingProxyType(
         "BATTERY_STATUS": 1.0,
         "VFR_HUD": 2.0,
         "SYSTEM_TIME": 1.0,
+        # Readiness, for the pre-flight report (a fresh SITL port streams neither).
+        "GPS_RAW_INT": 1.0,
+        "EKF_STATUS_REPORT": 1.0,
     }
 )
 # REQUEST_DATA_STREAM groups for ArduPilot before 4.0, which ignores SET_MESSAGE_INTERVAL for

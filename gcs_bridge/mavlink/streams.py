@@ -48,6 +48,15 @@ class Feed(Generic[T]):
     def end(self) -> None:
         self.put(_END)
 
+    async def get(self, timeout: float) -> T | None:
+        """The next item, None once the feed has ended; TimeoutError after `timeout` s."""
+        async with asyncio.timeout(timeout):
+            item = await self._queue.get()
+        if isinstance(item, _End):
+            self._queue.put_nowait(item)  # every later get ends the same way
+            return None
+        return item
+
     async def __aiter__(self) -> AsyncIterator[T]:
         while True:
             item = await self._queue.get()

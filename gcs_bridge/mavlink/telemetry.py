@@ -10,6 +10,9 @@ battery_j when the vehicle does not report energy. Mission sequence numbers
 are indices into the list the caller uploaded: for a flavour whose mission
 item 0 is home (ArduPilot), vehicle seq n is index n - 1 and seq 0 (home) is
 None, matching `MissionClient`, which hides the home item.
+
+Readiness is kept as reported, for `preflight` to judge: GPS_RAW_INT's fix type and
+satellites, EKF_STATUS_REPORT's flags, and SYS_STATUS's pre-arm health bit.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ log = logging.getLogger(__name__)
 
 M = mavlink
 UINT16_UNKNOWN = 65535
+UINT8_UNKNOWN = 255
 E = TypeVar("E", bound=enum.IntEnum)
 
 
@@ -90,6 +94,10 @@ class Telemetry:
     battery: BatteryState = field(default_factory=BatteryState)
     mission_current: int | None = None  # index into the uploaded items
     mission_item_reached: int | None = None  # index into the uploaded items
+    gps_fix_type: int | None = None  # GPS_RAW_INT.fix_type (GPS_FIX_TYPE: 3 is a 3D fix)
+    satellites: int | None = None  # GPS_RAW_INT.satellites_visible
+    ekf_flags: int | None = None  # EKF_STATUS_REPORT.flags (EKF_STATUS_FLAGS bits)
+    prearm_ok: bool | None = None  # SYS_STATUS MAV_SYS_STATUS_PREARM_CHECK health
 
 
 class TelemetryState:
@@ -122,6 +130,8 @@ class TelemetryState:
             M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
             M.MAVLINK_MSG_ID_MISSION_ITEM_REACHED: self._item_reached,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
+            M.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw,
+            M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self._ekf_status,
         }
 
     def update(self, msg: Message) -> Telemetry | None:
@@ -175,8 +185,10 @@ class TelemetryState:
         return changes
 
     def _sys_status(self, msg: Message) -> dict[str, Any] | None:
+        prearm = _prearm_ok(msg)
         if self._battery_status_seen:
-            return None  # BATTERY_STATUS says more; do not let the summary flip-flop with it
+            # BATTERY_STATUS says more; do not let the summary flip-flop with it.
+            return None if prearm == self.current.prearm_ok else {"prearm_ok": prearm}
         b = self.current.battery
         pct = None if msg.battery_remaining < 0 else float(msg.battery_remaining)
         battery = replace(
@@ -186,7 +198,7 @@ class TelemetryState:
             voltage_v=None if msg.voltage_battery == UINT16_UNKNOWN else msg.voltage_battery / 1e3,
             current_a=None if msg.current_battery < 0 else msg.current_battery / 100.0,
         )
-        return {"battery": battery}
+        return {"battery": battery, "prearm_ok": prearm}
 
     def _battery_status(self, msg: Message) -> dict[str, Any] | None:
         if msg.id != 0:
@@ -235,6 +247,21 @@ class TelemetryState:
 
     def _system_time(self, msg: Message) -> dict[str, Any] | None:
         return {"time_boot_s": msg.time_boot_ms / 1000.0}
+
+    def _gps_raw(self, msg: Message) -> dict[str, Any] | None:
+        sats = None if msg.satellites_visible == UINT8_UNKNOWN else int(msg.satellites_visible)
+        return {"gps_fix_type": int(msg.fix_type), "satellites": sats}
+
+    def _ekf_status(self, msg: Message) -> dict[str, Any] | None:
+        return {"ekf_flags": int(msg.flags)}
+
+
+def _prearm_ok(msg: Message) -> bool | None:
+    """SYS_STATUS's pre-arm bit: None if the autopilot does not report it."""
+    bit = M.MAV_SYS_STATUS_PREARM_CHECK
+    if not msg.onboard_control_sensors_present & bit:
+        return None
+    return bool(msg.onboard_control_sensors_health & bit)
 
 
 def _position_problem(lat: float, lon: float) -> str | None:

@@ -20,6 +20,7 @@ M = mavlink
 ITEM_INT = M.MAVLink_mission_item_int_message
 GCS_SYSID = 255
 GCS_COMPID = 190
+REQUESTS = ("MISSION_REQUEST", "MISSION_REQUEST_INT")
 
 
 def fleet_config(
@@ -166,13 +167,14 @@ def item_msg(seq: int, spec: tuple[int, int, float, float, float], target: int =
 async def upload(
     c: MavClient, specs: list[tuple[int, int, float, float, float]], *, resend_s: float = 5.0
 ) -> Any:
-    """A GCS upload that answers every request and, hearing nothing, repeats its last packet."""
+    """A GCS upload that answers every request (MISSION_REQUEST, as ArduPilot 4.5 asks, or
+    _INT) with MISSION_ITEM_INT and, hearing nothing, repeats its last packet."""
     last: Any = M.MAVLink_mission_count_message(1, 1, len(specs), 0)
     c.send(last)
     async with asyncio.timeout(40):
         while True:
             try:
-                msg = await c.expect_any(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout=resend_s)
+                msg = await c.expect_any((*REQUESTS, "MISSION_ACK"), timeout=resend_s)
             except TimeoutError:
                 c.send(last)  # our packet or the answer was lost
                 continue

@@ -121,9 +121,10 @@ async def test_timestamps_are_simulated_time() -> None:
     assert last.time_unix_usec - first.time_unix_usec == pytest.approx(sim * 1e6, abs=2e5)
 
 
-async def test_guided_takeoff_land_at_a_point_then_auto_disarm(fleet: MockFleet) -> None:
-    """GUIDED + NAV_TAKEOFF climbs; NAV_LAND at a lat/lon lands there and disarms."""
-    lat, lon, _ = fleet.frame.to_geodetic(1100.0, 1000.0)
+async def test_guided_takeoff_then_nav_land_lands_in_place_and_disarms(fleet: MockFleet) -> None:
+    """GUIDED + NAV_TAKEOFF climbs; COMMAND_LONG NAV_LAND lands where the copter is, whatever
+    position it carries (as ArduCopter 4.5.7 does), and disarms."""
+    lat, lon, _ = fleet.frame.to_geodetic(1100.0, 1000.0)  # 100 m east of the depot
     async with mav_client(fleet.address("uav1")) as c:
         await takeoff(c, 15.0)
         pos = await c.expect("GLOBAL_POSITION_INT")
@@ -134,7 +135,8 @@ async def test_guided_takeoff_land_at_a_point_then_auto_disarm(fleet: MockFleet)
         await c.expect("HEARTBEAT", lambda m: not m.base_mode & ARMED, timeout=20)
         pos = await c.expect("GLOBAL_POSITION_INT")
     assert pos.relative_alt == 0
-    assert (pos.lat, pos.lon) == pytest.approx((lat * 1e7, lon * 1e7), abs=10)  # 10 cm
+    v = fleet.world.vehicles["uav1"]
+    assert (v.x, v.y) == pytest.approx((1000.0, 1000.0), abs=0.01)  # not at the point asked
 
 
 async def test_rtl_returns_home_and_lands(fleet: MockFleet) -> None:
@@ -185,7 +187,7 @@ async def test_rover_skips_takeoff_and_land() -> None:
         specs = [(16, 0, 0), (22, 0, 0), (16, la, lo), (21, la, lo)]
         c.send(M.MAVLink_mission_count_message(1, 1, len(specs), 0))
         for _ in specs:
-            seq = (await c.expect("MISSION_REQUEST_INT")).seq
+            seq = (await c.expect("MISSION_REQUEST")).seq
             cmd, x, y = specs[seq]
             c.send(
                 M.MAVLink_mission_item_int_message(1, 1, seq, 6, cmd, 0, 1, 0, 0, 0, 0, x, y, 0, 0)

@@ -16,12 +16,17 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs_bridge.mavlink import MissionItem
+from gcs_bridge.mavlink import MissionItem, StatusText, Vehicle
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame
 
 M = mavlink
 TAKEOFF, WAYPOINT, LAND = M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LAND
+CHANGE_SPEED, DELAY, LOITER = (
+    M.MAV_CMD_DO_CHANGE_SPEED,
+    M.MAV_CMD_NAV_DELAY,
+    M.MAV_CMD_NAV_LOITER_UNLIM,
+)
 
 Handler = Callable[["FakeVehicle", Any], None]
 
@@ -37,6 +42,21 @@ def square(config: FleetConfig, start: tuple[float, float], alt: float = 20.0) -
         MissionItem(WAYPOINT, lat=a[0], lon=a[1], alt=alt, p1=1.0),
         MissionItem(WAYPOINT, lat=b[0], lon=b[1], alt=alt + 5.0),
         MissionItem(LAND, lat=b[0], lon=b[1]),
+    ]
+
+
+def regression_mission(lat: float, lon: float, alt: float = 20.0) -> list[MissionItem]:
+    """The mission that ArduPilot's storage broke verification on: take off, DO_CHANGE_SPEED
+    15.952 (not a float32), a waypoint ~110 m north, NAV_DELAY, loiter, land; the commands
+    without a location are sent in MAV_FRAME_MISSION, as gcs_bridge.missions writes them."""
+    north = lat + 0.001
+    return [
+        MissionItem(TAKEOFF, alt=alt),
+        MissionItem(CHANGE_SPEED, M.MAV_FRAME_MISSION, p1=1.0, p2=15.952, p3=-1.0),
+        MissionItem(WAYPOINT, lat=north, lon=lon, alt=alt, p1=1.5),
+        MissionItem(DELAY, M.MAV_FRAME_MISSION, p1=2.0, p2=-1.0, p3=-1.0, p4=-1.0),
+        MissionItem(LOITER, lat=north, lon=lon + 0.001, alt=alt),
+        MissionItem(LAND, lat=north, lon=lon + 0.001),
     ]
 
 
@@ -149,3 +169,63 @@ async def fake_vehicle(**kw: Any) -> AsyncIterator[FakeVehicle]:
         yield fake
     finally:
         await fake.close()
+
+
+def storing_server(store: Callable[[Any], Any]) -> Handler:
+    """A vehicle that asks for upload items with MISSION_REQUEST, keeps `store(item)` of each
+    (a MISSION_ITEM_INT it may change) and serves them back on download."""
+    stored: dict[int, Any] = {}
+    count = {"n": 0}
+
+    def handler(fake: FakeVehicle, msg: Any) -> None:
+        ts, tc = msg.get_srcSystem(), msg.get_srcComponent()
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            count["n"] = msg.count
+            stored.clear()
+            fake.send(M.MAVLink_mission_request_message(ts, tc, 0, 0))
+        elif kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):
+            stored[msg.seq] = store(msg)
+            if len(stored) < count["n"]:
+                fake.send(M.MAVLink_mission_request_message(ts, tc, len(stored), 0))
+            else:
+                fake.send(M.MAVLink_mission_ack_message(ts, tc, 0, 0))
+        elif kind == "MISSION_REQUEST_LIST":
+            fake.send(M.MAVLink_mission_count_message(ts, tc, len(stored), 0))
+        elif kind == "MISSION_REQUEST_INT":
+            it = stored[msg.seq]
+            fake.send(M.MAVLink_mission_item_int_message(
+                ts, tc, it.seq, it.frame, it.command, 0, 1, it.param1, it.param2, it.param3,
+                it.param4, it.x, it.y, it.z, 0,
+            ))  # fmt: skip
+
+    return handler
+
+
+async def upload_and_listen(
+    uav: Vehicle, items: list[MissionItem]
+) -> tuple[list[MissionItem], dict[int, Any], list[StatusText]]:
+    """Upload (verified) and download `items`: what was stored, the MISSION_ITEM_INTs of the
+    download by seq, and every STATUSTEXT the vehicle sent meanwhile."""
+    texts: list[StatusText] = []
+    wire: dict[int, Any] = {}
+
+    async def listen() -> None:
+        async for text in uav.status_texts():
+            texts.append(text)
+
+    async def watch() -> None:
+        async for msg in uav.link.messages():
+            if msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM_INT:
+                wire[msg.seq] = msg
+
+    tasks = [asyncio.create_task(listen()), asyncio.create_task(watch())]
+    await asyncio.sleep(0)
+    try:
+        await uav.upload_mission(items)
+        stored = await uav.download_mission()
+        await asyncio.sleep(0.5)  # a warning would follow the transfer's last packet
+    finally:
+        for task in tasks:
+            task.cancel()
+    return stored, wire, texts

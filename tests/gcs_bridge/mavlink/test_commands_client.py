@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from typing import Any
 
 import pytest
@@ -191,3 +192,24 @@ async def test_vehicle_without_a_context_has_no_telemetry_task() -> None:
         v = Vehicle(link, vehicle_id="x")
         await v.arm(timeout=0.5)
         assert v.latest.vehicle_id == "x" and v.latest.lat is None
+
+
+async def test_in_progress_for_ever_is_a_timeout() -> None:
+    """A vehicle that says IN_PROGRESS and never finishes: CommandTimeout after
+    `progress_timeout`, not a wait without end."""
+
+    def forever(fake: FakeVehicle, msg: Any) -> None:
+        if msg.get_type() == "COMMAND_LONG":
+            ts, tc = msg.get_srcSystem(), msg.get_srcComponent()
+            fake.send(M.MAVLink_command_ack_message(msg.command, 5, 10, 0, ts, tc))
+
+    async def nag(fake: FakeVehicle) -> None:
+        while True:
+            await asyncio.sleep(0.05)
+            fake.send(M.MAVLink_command_ack_message(400, 5, 10, 0, 255, 190))
+
+    async with fake_vehicle(handler=forever) as fake, MavlinkLink(fake.connection, 1) as link:
+        nagging = asyncio.create_task(nag(fake))
+        with pytest.raises(CommandTimeout, match=r"still IN_PROGRESS after 0\.5 s"):
+            await CommandClient(link).send_long(400, (1,), timeout=0.2, progress_timeout=0.5)
+        nagging.cancel()

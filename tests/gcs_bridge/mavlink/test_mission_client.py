@@ -50,7 +50,7 @@ def test_quantised_is_idempotent_and_close(lat: float, lon: float, alt: float, p
     q = item.quantised()
     assert q.quantised() == q
     assert abs(q.lat - lat) <= 0.5e-7 + 1e-12 and abs(q.lon - lon) <= 0.5e-7 + 1e-12
-    assert q.same_place(item)
+    assert q.matches(item)
 
 
 def test_infinite_values_are_refused() -> None:
@@ -154,14 +154,21 @@ def legacy_repeating_server(items_seen: dict[int, Any]) -> Any:
 
 
 @pytest.mark.parametrize(
-    ("autopilot", "home_first"),
-    [(M.MAV_AUTOPILOT_ARDUPILOTMEGA, True), (M.MAV_AUTOPILOT_PX4, False)],
+    ("autopilot", "home_first", "answer"),
+    [
+        (M.MAV_AUTOPILOT_ARDUPILOTMEGA, True, "MISSION_ITEM_INT"),
+        (M.MAV_AUTOPILOT_PX4, False, "MISSION_ITEM_INT"),
+        (M.MAV_AUTOPILOT_GENERIC, False, "MISSION_ITEM"),
+    ],
+    ids=["ardupilot", "px4", "unknown"],
 )
-async def test_legacy_and_repeated_requests_are_answered_in_kind(
-    autopilot: int, home_first: bool
+async def test_legacy_requests_get_item_int_unless_the_autopilot_is_unknown(
+    autopilot: int, home_first: bool, answer: str
 ) -> None:
-    """MISSION_REQUEST gets MISSION_ITEM, repeats and backward requests are answered, and only
-    ArduPilot gets a home placeholder as item 0."""
+    """MISSION_REQUEST is answered with MISSION_ITEM_INT by flavours that take it (ArduPilot
+    4.5 asks with MISSION_REQUEST yet warns at MISSION_ITEM), with MISSION_ITEM only for an
+    unknown autopilot; repeats and backward requests are answered, and only ArduPilot gets a
+    home placeholder as item 0."""
     seen: dict[int, Any] = {}
     items = [MissionItem(TAKEOFF, alt=10), MissionItem(WAYPOINT, lat=39.5, lon=-76.7, alt=12)]
     async with (
@@ -170,10 +177,13 @@ async def test_legacy_and_repeated_requests_are_answered_in_kind(
     ):
         await MissionClient(link).upload(items, item_timeout=0.5, verify=False)
     assert fake.of_type("MISSION_COUNT")[0].count == len(items) + home_first
-    assert {m.get_type() for m in seen.values()} == {"MISSION_ITEM"}
+    assert {m.get_type() for m in seen.values()} == {answer}
     real = [seen[s] for s in sorted(seen)][1 if home_first else 0 :]
     assert [m.command for m in real] == [TAKEOFF, WAYPOINT]
-    assert real[1].x == pytest.approx(39.5, abs=1e-5) and real[1].frame == 3  # float spelling
+    if answer == "MISSION_ITEM":
+        assert real[1].x == pytest.approx(39.5, abs=1e-5) and real[1].frame == 3  # float spelling
+    else:
+        assert (real[1].x, real[1].frame) == (395_000_000, 6)
 
 
 async def test_silent_vehicle_times_out_after_the_retries() -> None:
@@ -198,3 +208,17 @@ async def test_link_loss_during_upload_raises_link_lost() -> None:
         await link.wait_heartbeat(2)
         with pytest.raises(LinkLost):
             await MissionClient(link).upload([MissionItem(TAKEOFF)], item_timeout=5, retries=0)
+
+
+async def test_a_vehicle_stuck_on_one_item_ends_in_a_timeout() -> None:
+    """A vehicle that asks for item 0 for ever makes no progress: MissionTimeout once a lossy
+    but working link would have finished, not a transfer without end."""
+
+    def stuck(fake: FakeVehicle, msg: Any) -> None:
+        if msg.get_type() in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM"):
+            ts, tc = msg.get_srcSystem(), msg.get_srcComponent()
+            fake.send(M.MAVLink_mission_request_message(ts, tc, 0, 0))
+
+    async with fake_vehicle(handler=stuck) as fake, MavlinkLink(fake.connection, 1) as link:
+        with pytest.raises(MissionTimeout, match="not accepted after"):
+            await MissionClient(link).upload([MissionItem(TAKEOFF)], item_timeout=0.1, retries=1)

@@ -143,3 +143,30 @@ async def test_energy_matches_the_mock_world(mavlink_fleet: FleetConfig) -> None
         # battery charged at its curve's rate: allow one simulated second of charging.
         charge_w = fleet.world.vehicles["uav1"].charge_power_w
         assert world - charge_w * 1.0 - 50 <= t.battery.energy_j <= world + 50
+
+
+def test_readiness_is_decoded_for_the_preflight_report() -> None:
+    """GPS_RAW_INT fix and satellites, EKF_STATUS_REPORT flags, SYS_STATUS's pre-arm bit
+    (None when not reported); a battery summary no longer hides the pre-arm bit."""
+    state = TelemetryState("uav1")
+    t = state.update(decoded(M.MAVLink_gps_raw_int_message(0, 6, 0, 0, 0, 0, 0, 0, 0, 10)))
+    assert t is not None and (t.gps_fix_type, t.satellites) == (6, 10)
+    t = state.update(decoded(M.MAVLink_ekf_status_report_message(0x33F, 0, 0, 0, 0, 0)))
+    assert t is not None and t.ekf_flags == 0x33F
+    bit = M.MAV_SYS_STATUS_PREARM_CHECK
+
+    def sys_status(present: int, healthy: int) -> Any:
+        return decoded(
+            M.MAVLink_sys_status_message(
+                present, present, healthy, 0, 12600, 0, 100, 0, 0, 0, 0, 0, 0
+            )
+        )
+
+    t = state.update(sys_status(bit, 0))
+    assert t is not None and t.prearm_ok is False
+    state.update(battery(consumed_hj=0, pct=100))
+    t = state.update(sys_status(bit, bit))
+    assert t is not None and t.prearm_ok is True
+    assert state.update(sys_status(bit, bit)) is None  # nothing changed
+    t = TelemetryState("x").update(sys_status(0, 0))
+    assert t is not None and t.prearm_ok is None
