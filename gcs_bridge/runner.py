@@ -32,7 +32,14 @@ from typing import Any
 from rich.console import Console
 
 from gcs_bridge.execution import ExecutionContext, ExecutionError, UavExecutor, UgvExecutor
-from gcs_bridge.mavlink import LinkEventKind, MavlinkError, Vehicle, open_vehicle
+from gcs_bridge.mavlink import (
+    LinkEventKind,
+    MavlinkError,
+    MissionFacts,
+    PreflightReport,
+    Vehicle,
+    open_vehicle,
+)
 from gcs_bridge.missions.legs import MissionItem
 from gcs_bridge.mockproc import MockProcess, MockStartError
 from gcs_bridge.publishing.mqtt import MqttPublisher, NullPublisher, Publisher
@@ -40,6 +47,7 @@ from gcs_bridge.publishing.view import LiveView, ViewSources
 from gcs_bridge.records.files import RecordsDir, RunSummary
 from gcs_bridge.replanning import LiveLoop, planning_reserve, warm_up
 from gcs_bridge.session import LiveState
+from gcs_bridge.state.clock import ClockRate
 from planner.continuous.implementation import simulate
 from planner.continuous.verify import verify
 from planner.model.errors import PlanningError
@@ -62,6 +70,12 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 EXIT_OK, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 130
+# The vehicles' clock rate (the speedup of a SITL) is learnt over this many wall seconds.
+SPEEDUP_WINDOW_S = 4.0
+SPEEDUP_SPAN_S = 2.0
+SPEEDUP_WAIT_S = 15.0
+PREFLIGHT_WAIT_S = 60.0  # wall seconds a failing pre-flight check may take to clear
+PREFLIGHT_RETRY_S = 2.0
 DEFAULT_MOCK_SPEEDUP = 20.0  # the built-in mock, when the fleet file does not set mock.speedup
 LINK_LOST_LIMIT_S = 900.0  # mission seconds a link may stay lost before the run gives up
 FIRST_TELEMETRY_S = 30.0  # wall seconds to hear every vehicle's position, clock and battery
@@ -95,13 +109,15 @@ class RunOutcome:
     summary: dict[str, Any] | None = None
 
 
-def resolve_speedup(opts: BridgeOptions) -> float:
+def resolve_speedup(opts: BridgeOptions) -> float | None:
+    """--speedup, else the fleet file's mock.speedup if it sets one, else 20 for the built-in
+    mock; None for other vehicles: the run learns it from their own clocks."""
     if opts.speedup is not None:
         return opts.speedup
     mock = opts.fleet.mock
-    if "speedup" in mock.model_fields_set or not mock.enabled:
+    if "speedup" in mock.model_fields_set:
         return mock.speedup
-    return DEFAULT_MOCK_SPEEDUP
+    return DEFAULT_MOCK_SPEEDUP if mock.enabled else None
 
 
 def _heartbeat_timeout(speedup: float) -> float:
@@ -127,11 +143,13 @@ class _Run:
         self,
         opts: BridgeOptions,
         records: RecordsDir,
-        speedup: float,
+        speedup: float | None,
         stop: asyncio.Event,
         console: Console,
     ) -> None:
-        self.opts, self.records, self.speedup, self.stop = opts, records, speedup, stop
+        self.opts, self.records, self.stop = opts, records, stop
+        self.learn_speedup = speedup is None  # from the vehicles' clocks, once they report
+        self.speedup = 1.0 if speedup is None else speedup
         self.console = console
         self.fleet = opts.fleet
         self.frame = LocalFrame(self.fleet.origin.lat, self.fleet.origin.lon, self.fleet.origin.alt)
@@ -155,7 +173,10 @@ class _Run:
                 v.id: await stack.enter_async_context(self._open(v.id, connections[v.id]))
                 for v in self.fleet.vehicles
             }
-            state = LiveState(self.fleet, self.world, self.frame, self.speedup, publisher)
+            state = LiveState(
+                self.fleet, self.world, self.frame, self.speedup, publisher,
+                journal=self.records.append_event,
+            )  # fmt: skip
             self.state = state
             publisher.status("connecting")
             code, reason = await self._fly(state, vehicles, pool, warm)
@@ -204,6 +225,9 @@ class _Run:
             )
         try:
             await self._first_telemetry(state)
+            if self.learn_speedup:
+                await self._learn_speedup(state)
+            await self._preflight(state, vehicles)
             await warm
             loop = self._live_loop(state, pool)
             self.loop = loop
@@ -257,9 +281,18 @@ class _Run:
                 elif ev.kind is LinkEventKind.RESTORED:
                     state.link_restored(vid)
 
+        async def texts(vid: str, vehicle: Vehicle) -> None:
+            async for s in vehicle.status_texts():
+                state.status_text(vid, s.severity.name, s.text)
+
+        async def modes(vid: str, vehicle: Vehicle) -> None:
+            async for change in vehicle.mode_changes():
+                state.mode_changed(vid, change.old, change.new, change.requested)
+
         out = []
         for vid, vehicle in vehicles.items():
-            out += [telemetry(vid, vehicle), links(vid, vehicle)]
+            feeds = (telemetry, links, texts, modes)
+            out += [feed(vid, vehicle) for feed in feeds]
         return out
 
     async def _first_telemetry(self, state: LiveState) -> None:
@@ -279,6 +312,68 @@ class _Run:
             raise ExecutionError(
                 f"no telemetry from {', '.join(silent)} within {FIRST_TELEMETRY_S:g} s"
             ) from exc
+
+    async def _learn_speedup(self, state: LiveState) -> None:
+        """The vehicles' clock rate against ours (SYSTEM_TIME's time_boot_ms over wall time):
+        SITL's --speedup, 1 for a real vehicle. Timeouts and step budgets follow it."""
+        rates = {v.id: ClockRate(window_s=SPEEDUP_WINDOW_S, min_span_s=SPEEDUP_SPAN_S)
+                 for v in self.fleet.vehicles}  # fmt: skip
+        loop = asyncio.get_running_loop()
+
+        def sample() -> bool:
+            for vid, rate in rates.items():
+                boot = state.telemetry.latest[vid].time_boot_s
+                if boot is not None:
+                    rate.add(loop.time(), round(boot * 1000.0))
+            return all(r.rate is not None for r in rates.values())
+
+        try:
+            async with asyncio.timeout(SPEEDUP_WAIT_S):
+                await state.waiter.until(sample)
+        except TimeoutError:
+            log.warning("could not learn the vehicles' clock rate in %g s; assuming real time",
+                        SPEEDUP_WAIT_S)  # fmt: skip
+            return
+        measured = sorted(r.rate for r in rates.values() if r.rate is not None)
+        self.speedup = max(0.1, measured[len(measured) // 2])
+        state.waiter.speedup = self.speedup
+        each = {vid: round(r.rate or 0.0, 2) for vid, r in rates.items()}
+        state.events.event("speedup", measured=round(self.speedup, 2), vehicles=each)
+
+    async def _preflight(self, state: LiveState, vehicles: Mapping[str, Vehicle]) -> None:
+        """Every vehicle's pre-flight report, logged and published; a FAIL that does not clear
+        within PREFLIGHT_WAIT_S (a GPS or EKF still settling) ends the run before it arms."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + PREFLIGHT_WAIT_S
+        pending = dict(vehicles)
+        while pending:
+            reports = await asyncio.gather(
+                *(
+                    v.preflight(MissionFacts.from_fleet(self.fleet, vid))
+                    for vid, v in pending.items()
+                )
+            )
+            failed = [r for r in reports if not r.ok]
+            for report in reports:
+                if report.ok or loop.time() >= deadline:
+                    self._report_preflight(state, report)
+            if not failed:
+                return
+            if loop.time() >= deadline:
+                lines = "; ".join(f"{r.vehicle_id}: {f}" for r in failed for f in r.failures())
+                raise ExecutionError(f"pre-flight check failed: {lines}")
+            pending = {r.vehicle_id: vehicles[r.vehicle_id] for r in failed}
+            await asyncio.sleep(PREFLIGHT_RETRY_S)  # a GPS fix or EKF settling: look again
+
+    def _report_preflight(self, state: LiveState, report: PreflightReport) -> None:
+        for line in report.lines():
+            (log.warning if line.startswith(("WARN", "FAIL")) else log.info)(
+                "%s pre-flight: %s", report.vehicle_id, line
+            )
+        state.events.event(
+            "preflight", vehicle=report.vehicle_id, level=report.level.name,
+            findings=report.lines(),
+        )  # fmt: skip
 
     async def _supervise(
         self, state: LiveState, vehicles: Mapping[str, Vehicle], loop: LiveLoop
@@ -333,7 +428,7 @@ class _Run:
                     if self.fleet.vehicle(vid).type == "ugv":
                         await vehicle.hold()
                     elif tel is not None and state.telemetry.airborne(vid) and tel.lat is not None:
-                        await vehicle.land_at(tel.lat, tel.lon or 0.0)
+                        await vehicle.land()  # land_at now flies there first
                     else:
                         return
                 state.events.event("made_safe", vehicle=vid)
@@ -363,9 +458,11 @@ class _Run:
         executed = state.recorder.to_plan(self.fleet.scenario, self.world.task_sites)
         # Rule 5 of the plan format: the coverage time of the record's own implementation (the
         # first sample inside a visit radius comes up to a sample interval after the crossing).
-        coverage = simulate(executed, self.model).coverage_time_s
+        # The record is judged with each vehicle's model as measured in flight (EnergyWatch).
+        model = state.energy.corrected(self.model)
+        coverage = simulate(executed, model).coverage_time_s
         executed = replace(executed, coverage_time_s=coverage)
-        report = verify(executed, self.model)
+        report = verify(executed, model)
         c = state.counters
         summary = RunSummary.of(
             state.recorder,
@@ -383,6 +480,9 @@ class _Run:
                 "adopted_plans": c.adopted,
                 "speedup": self.speedup,
                 "executed_verified": report.ok,
+                "model_corrections": {
+                    vid: c.to_json() for vid, c in state.energy.corrections().items()
+                },
                 "violations": [str(v) for v in report.violations[:20]],
             },
         )

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 from gcs_bridge.mavlink import (
+    CommandNotConfirmed,
     CommandRejected,
     CommandTimeout,
     LinkLost,
@@ -23,15 +24,17 @@ from gcs_bridge.mavlink import (
     Telemetry,
     Vehicle,
 )
-from gcs_bridge.missions.legs import MissionItem as PlannedItem
-from gcs_bridge.missions.legs import VehicleMissions
+from gcs_bridge.missions.items import MAV_CMD_DO_SET_MISSION_CURRENT, VehicleMissions
+from gcs_bridge.missions.items import MissionItem as PlannedItem
 from gcs_bridge.session import LiveState
+from gcs_bridge.state.energy import EnergyWatch
 from gcs_bridge.state.events import Activity, Counters, EventLog
 from gcs_bridge.state.pads import PadSchedule
 from gcs_bridge.state.plans import ActivePlan, PlanBoard
 from gcs_bridge.state.rendezvous import RendezvousBoard
 from gcs_bridge.state.telemetry import FleetTelemetry
 from gcs_bridge.state.waiting import Waiter
+from planner.model.problem import PlanningModel
 from vehicle_models.fleet import FleetConfig
 from vehicle_models.geo import LocalFrame
 
@@ -48,7 +51,6 @@ log = logging.getLogger(__name__)
 
 T = TypeVar("T")
 
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
 STILL_MPS = 0.3
 AT_POINT_M = 15.0  # a vehicle this close to a hold / loiter point has arrived
 ATTEMPTS = 5
@@ -62,6 +64,7 @@ class ExecutionContext:
 
     fleet: FleetConfig
     frame: LocalFrame
+    model: PlanningModel  # the fleet file's (EnergyWatch corrects it as measured)
     waiter: Waiter  # waits on any change (`until`)
     telemetry: FleetTelemetry  # reads; writes the UAV's pad at touch-down and take-off
     pads: PadSchedule  # single-pad rules: touch-downs and busy pads
@@ -70,12 +73,14 @@ class ExecutionContext:
     activity: Activity  # what its vehicle is doing
     events: EventLog
     counters: Counters
+    energy: EnergyWatch  # tells the speed commanded; reads the corrections
 
     @staticmethod
     def of(state: LiveState) -> ExecutionContext:
         return ExecutionContext(
             fleet=state.fleet,
             frame=state.frame,
+            model=state.model,
             waiter=state.waiter,
             telemetry=state.telemetry,
             pads=state.pads,
@@ -84,6 +89,7 @@ class ExecutionContext:
             activity=state.activity,
             events=state.events,
             counters=state.counters,
+            energy=state.energy,
         )
 
 
@@ -135,7 +141,13 @@ class VehicleExecutor:
         for attempt in range(1, ATTEMPTS + 1):
             try:
                 return await call()
-            except (CommandTimeout, LinkLost, MissionError, CommandRejected) as exc:
+            except (
+                CommandTimeout,
+                CommandNotConfirmed,
+                LinkLost,
+                MissionError,
+                CommandRejected,
+            ) as exc:
                 if attempt == ATTEMPTS:
                     raise ExecutionError(f"{self.id}: {what} failed: {exc}") from exc
                 self.ctx.counters.retries += 1

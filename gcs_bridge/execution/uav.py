@@ -47,9 +47,12 @@ from collections.abc import Sequence
 from gcs_bridge.execution.base import (
     AT_POINT_M,
     ExecutionContext,
+    ExecutionError,
     OnUpload,
     VehicleExecutor,
 )
+from gcs_bridge.execution.departure import HOP_RANGE_M, DepartureGate
+from gcs_bridge.execution.energy_gate import DIVERT_AFTER_S, EnergyGate, commanded_speed
 from gcs_bridge.mavlink import Vehicle
 from gcs_bridge.missions.legs import (
     MAV_CMD_NAV_LOITER_UNLIM,
@@ -59,34 +62,45 @@ from gcs_bridge.missions.legs import (
 )
 from gcs_bridge.missions.legs import MissionItem as PlannedItem
 from gcs_bridge.state.pads import PAD_SLOP_S
+from vehicle_models.fleet import Depot
 
 __all__ = ["UavExecutor"]
 
 log = logging.getLogger(__name__)
 
 RENDEZVOUS_M = 10.0  # the UGV must be this close under a UAV waiting to land on it
-ENERGY_TOL = 0.003  # of capacity: a departure energy reached within this counts as reached
 HOVER_FLOOR = 0.08  # of capacity: a UAV waiting in the air for a UGV lands below this
 HOP_ALT_M = 10.0  # a hop from the ground onto a parked UGV climbs this high
-HOP_RANGE_M = 100.0  # a leg from the ground to a UGV rendezvous this close is a hop
 DESCENT_MPS = 1.5  # ArduCopter's WPNAV_SPEED_DN default (the mock descends at it too)
 ARRIVAL_MARGIN_S = 10.0
 STALL_S = 1800.0  # vehicle seconds past the planned rendezvous before a landed UAV gives up
 TAKEOFF_S = 120.0  # vehicle seconds allowed for leaving the ground after MISSION_START
 LANDING_S = 600.0  # vehicle seconds allowed for a commanded landing
+AUTOPILOT_FLIES_S = 3600.0  # vehicle seconds a failsafe flight may take before the run gives up
 PAD_WAIT_S = 300.0  # vehicle seconds a take-off or landing waits for a busy pad (single-pad rules)
 
 
 class UavExecutor(VehicleExecutor):
     """Flies a UAV's legs, one mission each, and lands it on parked UGVs."""
 
-    def __init__(self, ctx: ExecutionContext, vehicle: Vehicle, on_upload: OnUpload) -> None:
+    def __init__(
+        self,
+        ctx: ExecutionContext,
+        vehicle: Vehicle,
+        on_upload: OnUpload,
+        *,
+        stall_s: float = STALL_S,
+    ) -> None:
         super().__init__(ctx, vehicle, on_upload)
+        self.stall_s = stall_s
+        self.capacity = ctx.fleet.vehicle(self.id).battery_j
+        reserve = ctx.fleet.reserve_j(ctx.fleet.vehicle(self.id))
+        self._gate = EnergyGate(self.id, ctx.model, ctx.energy, ctx.frame, reserve)
+        self._departure = DepartureGate(ctx, self.id, self.capacity)
+        self._short_since: float | None = None  # mission time the forecast fell below reserve
         self.legs: list[Leg] = []
         self.flown = 0
-        self.capacity = ctx.fleet.vehicle(self.id).battery_j
         self.uploaded: tuple[PlannedItem, ...] = ()
-        self._refused: tuple[int, int] | None = None  # (plan version, leg) it would not start
 
     def _sync(self) -> bool:
         """Take the legs of a newly adopted plan; True if our missions changed in it."""
@@ -121,58 +135,17 @@ class UavExecutor(VehicleExecutor):
 
     # Departure -------------------------------------------------------------------
 
-    def _ready(self, leg: Leg) -> bool:
-        if self.t0 + leg.depart_after_s > self.telemetry.now():
-            return False
-        # The planned departure energy, if the UAV charges here: off-pad it cannot gain any,
-        # and the take-off and landing the model leaves out may have cost it a little.
-        need = min(leg.depart_energy_j, self.capacity) - ENERGY_TOL * self.capacity
-        if (
-            self.telemetry.placement(self.id).host is not None
-            and self.telemetry.energy_j(self.id) < need
-        ):
-            return False
-        hop = self._hop_target(leg)
-        if hop is not None:
-            return self._parked_for_us(hop)
-        ugv = leg.takes_off_from
-        if ugv is not None and self.telemetry.types.get(ugv) == "ugv":
-            return self._aboard(ugv, leg) and self.ctx.rendezvous.parked_for(ugv, self.id)
-        return True
-
-    def _aboard(self, ugv: str, leg: Leg) -> bool:
-        """On `ugv`, or standing within its dock radius: a leg planned from it can start here.
-
-        Otherwise the plan has the UAV on a UGV it is not on (left behind where it stood):
-        flying the leg from here would start it kilometres short of its battery's reach, so
-        it waits on the ground and asks for a replan (once per leg).
-        """
-        if self.telemetry.placement(self.id).host == ugv:
-            return True
-        u, radius = self.telemetry.latest[ugv], self.ctx.fleet.rules.dock_radius_m
-        if u.x is not None and u.y is not None and self._dist(u.x, u.y) <= radius:
-            return True
-        if self._refused != (self.version, leg.index):
-            self._refused = (self.version, leg.index)
-            log.warning("%s: leg %d starts on %s, which it is not on; replanning",
-                        self.id, leg.index, ugv)  # fmt: skip
-            self.ctx.plans.request_replan(f"{self.id} is not on {ugv}, which its leg starts on")
-        return False
-
-    def _hop_target(self, leg: Leg) -> Rendezvous | None:
-        """The rendezvous of a leg from the ground off-pad to a UGV close by (a hop), or None."""
-        r = leg.rendezvous
-        if r is None or self.telemetry.placement(self.id).host is not None:
-            return None
-        return r if self._dist(r.x, r.y) <= HOP_RANGE_M else None
-
     async def _depart(self, leg: Leg) -> bool:
         """Wait for the departure, then upload and start the leg; False if a new plan came."""
         self.ctx.activity.set(self.id, "ground", self._leg_name())
-        await self.until(lambda: self._new_plan() is not None or self._ready(leg))
+        await self.until(
+            lambda: (
+                self._new_plan() is not None or self._departure.ready(leg, self.version, self.t0)
+            )
+        )
         if self._new_plan() is not None:
             return False
-        hop = self._hop_target(leg)
+        hop = self._departure.hop_target(leg)
         items = leg.items if hop is None else self._hop_items(hop.ugv)
         await self._launch(items)
         self.ctx.activity.set(self.id, "flying")
@@ -184,6 +157,7 @@ class UavExecutor(VehicleExecutor):
         host = self.telemetry.placement(self.id).host
         await self._upload(items, self._leg_name())
         self.uploaded = tuple(items)
+        await self._set_charge()
         await self._retrying("GUIDED", lambda: self.vehicle.set_mode("GUIDED"))
         await self._retrying("arm", lambda: self.vehicle.arm())
         await self._set_current(0)
@@ -203,6 +177,19 @@ class UavExecutor(VehicleExecutor):
             leg=self._leg_name(),
             energy_j=round(self.telemetry.energy_j(self.id)),
         )
+
+    async def _set_charge(self) -> None:
+        """A UAV whose charge the bridge accounts for leaves with the autopilot told what it
+        has (MAV_CMD_BATTERY_RESET), so its own battery reports and failsafes agree with the
+        plan's energy; rounded down to 0.1 % of capacity."""
+        believed = self.telemetry.ledger.energy_j(self.id)
+        if believed is None:
+            return
+        pct = max(0.0, min(100.0, math.floor(1000.0 * believed / self.capacity) / 10.0))
+        await self._retrying(
+            "battery state of charge", lambda: self.vehicle.set_battery_remaining(pct)
+        )
+        self.ctx.events.event("battery_set", vehicle=self.id, percent=pct, energy_j=round(believed))
 
     async def _pad_turn(self, host: str) -> None:
         """Single-pad rules: wait until no other UAV lands on or takes off from `host`."""
@@ -241,21 +228,79 @@ class UavExecutor(VehicleExecutor):
             not self.telemetry.airborne(self.id)
             or self._at_loiter(leg)
             or self._new_plan() is not None
+            or self.id in self.telemetry.taken_over
+            or self._energy_due()
         )
+
+    def _energy_due(self) -> bool:
+        """The forecast arrival energy fell below the reserve (first time on this leg), or
+        stayed there `DIVERT_AFTER_S` without a new plan: something to do."""
+        tel = self.tel
+        self.ctx.energy.commanded(self.id, commanded_speed(self.uploaded, tel.mission_current))
+        forecast = self._gate.forecast(tel, self.telemetry.energy_j(self.id), self.uploaded)
+        if not self._gate.short(forecast):
+            return False
+        now = self.telemetry.now()
+        if self._short_since is None:
+            return True
+        return now >= self._short_since + DIVERT_AFTER_S
+
+    async def _energy_short(self) -> None:
+        """Ask for a plan that fits the battery as it is; failing one in time, divert."""
+        tel, energy = self.tel, self.telemetry.energy_j(self.id)
+        forecast = self._gate.forecast(tel, energy, self.uploaded)
+        arrival = round(forecast.arrival_j) if forecast is not None else None
+        if self._short_since is None:
+            self._short_since = self.telemetry.now()
+            why = f"{self.id} would end its leg with {arrival} J, below its reserve"
+            self.ctx.events.event("energy_short", vehicle=self.id, arrival_j=arrival,
+                                  reserve_j=round(self._gate.reserve_j))  # fmt: skip
+            self.ctx.plans.request_replan(why, stale=True)
+            return
+        depot = self._gate.nearest_pad(tel, energy)
+        where = (tel.lat or 0.0, tel.lon or 0.0) if depot is None else self._latlon(depot)
+        self.ctx.events.event("diverted", vehicle=self.id, host=None if depot is None else depot.id,
+                              energy_j=round(energy))  # fmt: skip
+        self.ctx.activity.set(self.id, "landing")
+        await self._land(where)
+        self.ctx.plans.request_replan(f"{self.id} diverted to land", stale=True)
+
+    def _latlon(self, depot: Depot) -> tuple[float, float]:
+        lat, lon, _ = self.ctx.frame.to_geodetic(depot.x, depot.y)
+        return (lat, lon)
 
     async def _fly(self, leg: Leg) -> Leg:
         """Fly `leg` to its landing; the leg flown last (a new plan may have replaced it)."""
+        self._short_since = None
         while True:
             await self.until(functools.partial(self._leg_event, leg))
             if not self.telemetry.airborne(self.id):
                 break
+            if self.id in self.telemetry.taken_over:
+                await self._autopilot_flies()
+                break
             if self._new_plan() is not None:
+                self._short_since = None
                 leg = await self._switch_in_air(leg)
+                continue
+            if self._energy_due():
+                await self._energy_short()
                 continue
             await self._land_on_ugv(leg)
             break
         await self._landed(leg)
         return leg
+
+    async def _autopilot_flies(self) -> None:
+        """Its autopilot took over (a failsafe RTL or LAND): leave it be until it is down."""
+        mode = self.telemetry.taken_over.get(self.id, "?")
+        self.ctx.activity.set(self.id, f"flown by its autopilot ({mode})")
+        try:
+            await self.until(lambda: not self.telemetry.airborne(self.id), AUTOPILOT_FLIES_S)
+        except TimeoutError as exc:
+            raise ExecutionError(
+                f"{self.id}: still flown by its autopilot ({mode}) after {AUTOPILOT_FLIES_S:g} s"
+            ) from exc
 
     async def _switch_in_air(self, leg: Leg) -> Leg:
         """A new plan while flying: upload its current leg if ours changed, else keep flying."""
@@ -289,7 +334,8 @@ class UavExecutor(VehicleExecutor):
         u = self.telemetry.latest[r.ugv]
         if u.x is None or u.y is None or self._still(r.ugv):
             return False
-        descent_s = self.ctx.fleet.vehicle(self.id).cruise_alt_m / DESCENT_MPS
+        fleet = self.ctx.fleet
+        descent_s = fleet.cruise_alt_m(fleet.vehicle(self.id)) / DESCENT_MPS
         vmax = self.ctx.fleet.vehicle(r.ugv).max_speed_mps
         reach = self.ctx.fleet.rules.dock_radius_m + vmax * (descent_s + ARRIVAL_MARGIN_S)
         return math.dist((u.x, u.y), (r.x, r.y)) <= reach
@@ -299,14 +345,11 @@ class UavExecutor(VehicleExecutor):
         # floor the UAV lands where it is, and the next replan starts from there.
         return self.telemetry.energy_j(self.id) <= HOVER_FLOOR * self.capacity
 
-    def _parked_for_us(self, r: Rendezvous) -> bool:
-        u = self.telemetry.latest[r.ugv]
-        if u.x is None or u.y is None or self._dist(u.x, u.y) > HOP_RANGE_M:
-            return False
-        return self.ctx.rendezvous.parked_for_landing(r.ugv, self.id)
-
     def _coming(self, r: Rendezvous) -> bool:
-        """The UGV's mission still holds for us (or ends) at the rendezvous."""
+        """The UGV's mission still holds for us (or ends) at the rendezvous, and it has not
+        given up on us."""
+        if self.ctx.rendezvous.abandoned(self.version, r.ugv, self.id):
+            return False
         active = self.ctx.plans.active
         vm = None if active is None else active.missions.get(r.ugv)
         if vm is None or not vm.legs or not vm.legs[0].items:
@@ -328,7 +371,12 @@ class UavExecutor(VehicleExecutor):
         def may_land_off_pad() -> bool:
             return off_pad and not self._ugv_arriving(r)
 
-        await self.until(lambda: self._ugv_here(r) or self._running_low() or may_land_off_pad())
+        def ugv_gave_up() -> bool:
+            return self.ctx.rendezvous.abandoned(self.version, r.ugv, self.id)
+
+        await self.until(
+            lambda: self._ugv_here(r) or self._running_low() or may_land_off_pad() or ugv_gave_up()
+        )
         if self._ugv_here(r):
             if self.ctx.fleet.rules.single_pad_operations:
                 await self._pad_turn(r.ugv)
@@ -346,7 +394,7 @@ class UavExecutor(VehicleExecutor):
             )
             tel = self.telemetry.latest[self.id]
             await self._land((tel.lat or r.lat, tel.lon or r.lon))
-            self.ctx.plans.request_replan(f"{self.id} landed off the plan: plan from there")
+            self._give_up(r, f"{self.id} landed where it was, not on {r.ugv}")
 
     async def _land(self, at: tuple[float, float]) -> None:
         await self._retrying("land", lambda: self.vehicle.land_at(*at))
@@ -368,25 +416,32 @@ class UavExecutor(VehicleExecutor):
         # adopted meanwhile (`live.busy`); the wait ends with it.
         self.ctx.activity.set(self.id, f"landed, waiting for {r.ugv}")
         await self._disarmed()
-        deadline = self.t0 + r.t_s + STALL_S
+        deadline = self.t0 + r.t_s + self.stall_s
 
         def over() -> bool:
             return (
-                self._parked_for_us(r)
+                self._departure.parked_for_us(r)
                 or self._new_plan() is not None
                 or not self._coming(r)
                 or self.telemetry.now() > deadline
             )
 
         await self.until(over)
-        if not self._parked_for_us(r):
+        if not self._departure.parked_for_us(r):
             if self._new_plan() is None:
                 log.warning("%s: %s is not coming to the rendezvous; replanning", self.id, r.ugv)
-                self.ctx.plans.request_replan(f"{r.ugv} is not coming for {self.id}")
+                self._give_up(r, f"{r.ugv} is not coming for {self.id}")
             return
         await self._launch(self._hop_items(r.ugv))
         self.ctx.activity.set(self.id, "landing")
         await self.until(lambda: not self.telemetry.airborne(self.id), LANDING_S)
+
+    def _give_up(self, r: Rendezvous, why: str) -> None:
+        """Leave the rendezvous for good under this plan: the UGV stops waiting for us, and
+        the plan, which has us meet it, is replaced by any plan that fits."""
+        self.ctx.rendezvous.abandon(self.version, r.ugv, self.id)
+        self.ctx.events.event("rendezvous_abandoned", vehicle=self.id, other=r.ugv, reason=why)
+        self.ctx.plans.request_replan(why, stale=True)
 
     async def _disarmed(self) -> None:
         """ArduCopter disarms itself after landing; disarm it if it does not."""

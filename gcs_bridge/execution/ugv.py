@@ -16,7 +16,13 @@ from __future__ import annotations
 import logging
 import math
 
-from gcs_bridge.execution.base import AT_POINT_M, ExecutionContext, OnUpload, VehicleExecutor
+from gcs_bridge.execution.base import (
+    AT_POINT_M,
+    ExecutionContext,
+    ExecutionError,
+    OnUpload,
+    VehicleExecutor,
+)
 from gcs_bridge.mavlink import Vehicle
 from gcs_bridge.missions.legs import Hold
 from gcs_bridge.missions.legs import MissionItem as PlannedItem
@@ -25,12 +31,25 @@ __all__ = ["UgvExecutor"]
 
 log = logging.getLogger(__name__)
 
+# Vehicle seconds past a hold's planned release that a UGV waits for a UAV standing on the
+# ground elsewhere (a UAV in the air is on its way: its own battery bounds that wait).
+HOLD_PATIENCE_S = 600.0
+TAKEN_OVER_S = 1800.0  # vehicle seconds a UGV its autopilot drives waits for a plan to take it back
+
 
 class UgvExecutor(VehicleExecutor):
     """Drives the UGV's mission and parks it at each hold until its UAVs are done."""
 
-    def __init__(self, ctx: ExecutionContext, vehicle: Vehicle, on_upload: OnUpload) -> None:
+    def __init__(
+        self,
+        ctx: ExecutionContext,
+        vehicle: Vehicle,
+        on_upload: OnUpload,
+        *,
+        patience_s: float = HOLD_PATIENCE_S,
+    ) -> None:
         super().__init__(ctx, vehicle, on_upload)
+        self.patience_s = patience_s
         self.items: tuple[PlannedItem, ...] = ()
         self.holds: tuple[Hold, ...] = ()
         self._skipped: set[str] = set()  # departing UAVs it has stopped waiting for
@@ -53,14 +72,18 @@ class UgvExecutor(VehicleExecutor):
         while True:
             if self._sync():
                 await self._start()
+            if self.id in self.telemetry.taken_over:
+                await self._autopilot_drives()
+                continue
             await self.until(
                 lambda: (
                     self._new_plan() is not None
+                    or self.id in self.telemetry.taken_over
                     or self._at_hold() is not None
                     or (self._complete() and self.ctx.rendezvous.parked.get(self.id) != "end")
                 )
             )
-            if self._new_plan() is not None:
+            if self._new_plan() is not None or self.id in self.telemetry.taken_over:
                 continue
             hold = self._at_hold()
             if hold is not None:
@@ -68,6 +91,21 @@ class UgvExecutor(VehicleExecutor):
             elif self._complete():
                 self.ctx.rendezvous.park(self.id, "end")
                 self.ctx.activity.set(self.id, "parked (end)")
+
+    async def _autopilot_drives(self) -> None:
+        """Its autopilot took over (a failsafe RTL): command nothing until the next plan, whose
+        mission start hands the vehicle back."""
+        mode = self.telemetry.taken_over.get(self.id, "?")
+        self.ctx.activity.set(self.id, f"driven by its autopilot ({mode})")
+        try:
+            await self.until(
+                lambda: self._new_plan() is not None or self.id not in self.telemetry.taken_over,
+                TAKEN_OVER_S,
+            )
+        except TimeoutError as exc:
+            raise ExecutionError(
+                f"{self.id}: driven by its autopilot ({mode}) for {TAKEN_OVER_S:g} s, no plan"
+            ) from exc
 
     async def _start(self) -> None:
         self.ctx.rendezvous.park(self.id, None)
@@ -96,14 +134,33 @@ class UgvExecutor(VehicleExecutor):
 
     def _released(self, hold: Hold) -> bool:
         for uav in hold.landing:
+            if self._left(uav, hold):
+                continue  # it gave up on us, or we on it: nobody waits for a side that left
             if self.telemetry.airborne(uav) or self.telemetry.placement(uav).host != self.id:
                 return False
         for uav in hold.departing:
-            if not self._aboard(uav):
+            if not self._aboard(uav) or self._left(uav, hold):
                 continue  # on the ground elsewhere: it cannot take off from here
             if not self.telemetry.airborne(uav) or self.ctx.activity.phase(uav) != "flying":
                 return False
         return self.telemetry.now() >= self.t0 + hold.release_after_s
+
+    def _left(self, uav: str, hold: Hold) -> bool:
+        """`uav` and this UGV no longer meet at `hold`: it gave up on the rendezvous, or it
+        stands on the ground, not on us, `patience_s` past the hold's release time."""
+        board = self.ctx.rendezvous
+        if board.abandoned(self.version, self.id, uav):
+            return True
+        if self.telemetry.airborne(uav) or self.telemetry.placement(uav).host == self.id:
+            return False  # on its way (its own battery bounds that wait), or here
+        if self.telemetry.now() < self.t0 + hold.release_after_s + self.patience_s:
+            return False
+        why = f"{self.id} gave up waiting for {uav}, which stays on the ground elsewhere"
+        log.warning("%s", why)
+        board.abandon(self.version, self.id, uav)
+        self.ctx.events.event("rendezvous_abandoned", vehicle=self.id, other=uav, reason=why)
+        self.ctx.plans.request_replan(why, stale=True)
+        return True
 
     def _aboard(self, uav: str) -> bool:
         """In the air (it may have just left), on this UGV, or standing within its dock radius."""

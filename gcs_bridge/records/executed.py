@@ -32,7 +32,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import replace
 
 from gcs_bridge.records.timeline import MERGE_S, Limits, ModeHint, Sample, build_timeline
-from planner.continuous.implementation import segments_of
+from planner.continuous.segments import segments_of
 from planner.model.plan import Breakpoint, Mode, Plan, SolverRecord, TaskSitePoint, VehiclePlan
 from planner.model.world import RoadNetwork
 from vehicle_models.fleet import FleetConfig

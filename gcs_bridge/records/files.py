@@ -15,9 +15,11 @@ Layout (every file written atomically, so a reader never sees half a file)::
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 import tempfile
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +35,8 @@ from planner.model.world import World
 from vehicle_models.fleet import FleetConfig
 
 __all__ = ["RecordsDir", "RunSummary"]
+
+log = logging.getLogger(__name__)
 
 _SAFE_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
 _MISSION = re.compile(r"^(?P<vehicle>.+)-(?P<n>\d+)\.waypoints$")
@@ -124,6 +128,19 @@ class RecordsDir:
     @property
     def plot_path(self) -> Path:
         return self.path / "executed.png"
+
+    @property
+    def events_path(self) -> Path:
+        return self.path / "events.jsonl"
+
+    def append_event(self, event: Mapping[str, Any]) -> None:
+        """One event as a JSON line of events.jsonl (a full disk loses the line, not the run)."""
+        line = json.dumps({"t": round(time.time(), 3), **event}, default=str)
+        try:
+            with self.events_path.open("a", encoding="utf-8") as out:
+                out.write(line + "\n")
+        except OSError as exc:
+            log.warning("could not record an event: %s", exc)
 
     def tlog_path(self, vehicle_id: str) -> Path:
         """Where the MAVLink layer writes `vehicle_id`'s telemetry log."""

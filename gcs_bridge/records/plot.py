@@ -16,7 +16,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter
 
-from planner.continuous.implementation import AIRBORNE_MODES, segments_of, simulate
+from planner.continuous.implementation import simulate
+from planner.continuous.segments import AIRBORNE_MODES, segments_of
 from planner.continuous.verify import VerificationReport
 from planner.model.plan import Plan, VehiclePlan
 from planner.model.problem import PlanningModel

@@ -61,7 +61,7 @@ class RecordSampler:
         fresh = tel.battery is not self._last_battery.get(vid)
         self._last_battery[vid] = tel.battery
         last = self._last_sample.get(vid)
-        energy = tel.battery.energy_j
+        energy = self._energy(vid, tel)
         due = last is None or t - last[0] >= SAMPLE_EVERY_S or (hint, host) != last[1:]
         due = due or vid in self._closing
         if fresh and due and energy is not None:
@@ -70,6 +70,11 @@ class RecordSampler:
             self._closing.discard(vid)
         if due:
             self.sink.telemetry(vid, self.telemetry_json(vid, t, tel, place))
+
+    def _energy(self, vid: str, tel: Telemetry) -> float | None:
+        """What the vehicle reports, or what the bridge has charged it to on a pad."""
+        believed = self.telemetry.ledger.energy_j(vid)
+        return tel.battery.energy_j if believed is None else believed
 
     def telemetry_json(
         self, vid: str, t: float, tel: Telemetry, place: Placement | None
@@ -81,7 +86,7 @@ class RecordSampler:
             "lat": tel.lat,
             "lon": tel.lon,
             "alt": tel.relative_alt,
-            "energy_j": tel.battery.energy_j,
+            "energy_j": self._energy(vid, tel),
             "charge_state": tel.battery.charge_state.name,
             "mode": tel.mode,
             "armed": tel.armed,

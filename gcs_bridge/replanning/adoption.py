@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 from gcs_bridge.missions.legs import Hold, VehicleMissions, plan_to_missions
 from gcs_bridge.session import LiveState
-from planner.continuous.implementation import AIRBORNE_MODES, GROUND_MODES, Simulation, simulate
+from planner.continuous.implementation import Simulation, simulate
+from planner.continuous.segments import AIRBORNE_MODES, GROUND_MODES
 from planner.model.plan import Plan
 
 __all__ = ["Fit", "busy", "choose_missions", "fit", "missed_rendezvous", "stale_hosts"]
@@ -144,6 +145,9 @@ def _last_host(sim: Simulation, vid: str, t: float) -> str | None:
 
 def busy(state: LiveState) -> str | None:
     """Why no plan may be adopted now (a take-off, landing or rendezvous under way), or None."""
+    for vid, mode in state.telemetry.taken_over.items():
+        if state.telemetry.types[vid] == "uav":  # a UGV's next plan hands it back
+            return f"{vid}'s autopilot flies it ({mode})"
     for v in state.fleet.uavs:
         phase = state.activity.phase(v.id)
         if phase in BUSY_PHASES or phase.startswith("waiting for"):

@@ -94,8 +94,10 @@ class LiveLoop:
         return res
 
     def _problem_now(self) -> PlanningProblem:
+        """The problem from the fleet as it is now, with each vehicle's model as measured."""
         x0 = self.state.telemetry.system_state()
-        return self.problem.with_state(x0, self.state.sites.left())
+        model = self.state.energy.corrected(self.problem.model)
+        return replace(self.problem, model=model).with_state(x0, self.state.sites.left())
 
     async def first_plan(self) -> Plan:
         """Plan from the vehicles as they stand, start the mission clock and adopt the plan."""
@@ -187,7 +189,7 @@ class LiveLoop:
         problem = self._problem_now()
         state.plans.status = f"step {step}: planning {len(problem.sites)} sites"
         state.waiter.poke()
-        stale = stale_hosts(state, active.plan, t_k - active.t0)
+        stale = state.plans.stale or stale_hosts(state, active.plan, t_k - active.t0)
         if stale is not None:
             log.warning("step %d: the incumbent is stale (%s); any plan that fits replaces it",
                         step, stale)  # fmt: skip

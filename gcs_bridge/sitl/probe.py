@@ -27,8 +27,8 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from gcs_bridge.mavlink import Backoff, MavlinkCodec
-from gcs_bridge.sitl.clock import ClockRate
 from gcs_bridge.sitl.errors import SitlNotReady
+from gcs_bridge.state.clock import ClockRate
 
 __all__ = [
     "EKF_FORBIDDEN",

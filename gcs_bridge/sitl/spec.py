@@ -109,7 +109,7 @@ class InstanceSpec:
         ]
 
 
-def vehicle_params(vehicle: Vehicle) -> dict[str, ParamValue]:
+def vehicle_params(fleet: FleetConfig, vehicle: Vehicle) -> dict[str, ParamValue]:
     """Parameters that make the autopilot agree with the fleet file's vehicle."""
     params: dict[str, ParamValue] = {
         # The simulated pack never sags; pin its voltage so the conversion below holds.
@@ -121,7 +121,7 @@ def vehicle_params(vehicle: Vehicle) -> dict[str, ParamValue]:
         # AUTO/GUIDED cruise at the planned speed (cm/s; ArduCopter accepts 10..2000).
         params["WPNAV_SPEED"] = min(2000, round(vehicle.max_speed_mps * 100))
         # A failsafe RTL returns at the planned cruise altitude, not ArduCopter's 15 m (cm).
-        params["RTL_ALT"] = round(vehicle.cruise_alt_m * 100)
+        params["RTL_ALT"] = round(fleet.cruise_alt_m(vehicle) * 100)
     else:
         # Rover's AUTO speed is WP_SPEED (CRUISE_SPEED when 0); rover.parm sets both to 5.
         params["CRUISE_SPEED"] = vehicle.max_speed_mps
@@ -162,7 +162,7 @@ def plan_instances(fleet: FleetConfig) -> list[InstanceSpec]:
                 instance=number,
                 system_id=fleet.system_id(vehicle),
                 home=frame.to_geodetic(*fleet.start_xy(vehicle)),
-                params=tuple(vehicle_params(vehicle).items()),
+                params=tuple(vehicle_params(fleet, vehicle).items()),
                 initial_percent=_initial_percent(vehicle),
             )
         )

@@ -40,11 +40,18 @@ class Counters:
 
 
 class EventLog:
-    """Events with their mission time; the last few kept for the operator view."""
+    """Events with their mission time; the last few kept for the operator view, and every one
+    handed to `journal` (the records' events.jsonl) if there is one."""
 
-    def __init__(self, sink: EventSink, now: Callable[[], float | None]) -> None:
+    def __init__(
+        self,
+        sink: EventSink,
+        now: Callable[[], float | None],
+        journal: Callable[[dict[str, Any]], None] | None = None,
+    ) -> None:
         self.sink = sink
         self.now = now  # mission time, or None before the mission clock starts
+        self.journal = journal
         self.recent: collections.deque[str] = collections.deque(maxlen=RECENT_EVENTS)
 
     def event(self, kind: str, **fields: Any) -> None:
@@ -53,6 +60,8 @@ class EventLog:
         self.recent.append(f"{t / 60:6.1f} min  {kind} {text}")
         log.info("%s %s", kind, text)
         self.sink.event(kind, **fields)
+        if self.journal is not None:
+            self.journal({"mission_time_s": round(t, 2), "kind": kind, **fields})
 
 
 @dataclass

@@ -42,16 +42,21 @@ class PlanBoard:
         self.waiter = waiter
         self.active: ActivePlan | None = None
         self.replan_requested = False
+        self.stale: str | None = None  # why the active plan can no longer be flown
         self.status = "starting"  # what the planner is doing, for the operator's view
 
     def adopt(self, active: ActivePlan) -> None:
         self.active = active
+        self.stale = None
         self.waiter.poke()
 
-    def request_replan(self, why: str) -> None:
-        """Plan again at once, from the state as it is now."""
-        log.info("replan requested: %s", why)
+    def request_replan(self, why: str, *, stale: bool = False) -> None:
+        """Plan again at once, from the state as it is now; `stale`: the active plan cannot
+        be flown any more (a rendezvous was given up), so any plan that fits replaces it."""
+        log.info("replan requested%s: %s", " (the plan is stale)" if stale else "", why)
         self.replan_requested = True
+        if stale:
+            self.stale = why
         self.waiter.poke()
 
     def take_request(self) -> bool:

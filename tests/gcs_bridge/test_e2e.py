@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
-import math
 import os
 import signal
 import sys
@@ -18,72 +17,18 @@ from pathlib import Path
 
 import aiomqtt
 import pytest
-from pymavlink import mavutil
 
 from gcs_bridge.runner import BridgeOptions, RunOutcome, run_bridge
-from planner.continuous.verify import verify
 from planner.model.plan import Plan
-from planner.model.problem import PlanningModel
-from planner.model.world import World
 from sitl_mock import MockFleet
-from sitl_mock.faults import FaultConfig
+from sitl_mock.faults import Failsafe, FaultConfig
 from tests.gcs_bridge.mosquitto import Mosquitto, mosquitto  # noqa: F401
+from tests.gcs_bridge.records_check import check_records
 from tests.paths import ROOT
-from vehicle_models.fleet import FleetConfig, load_fleet
-from vehicle_models.geo import LocalFrame
+from vehicle_models.fleet import load_fleet
 
 FLEET = ROOT / "configs" / "fleet.yaml"
 STRICT = ROOT / "configs" / "arl-strict.yaml"
-MAV_LANDED_STATE_ON_GROUND = 1
-
-
-def tlog_track(path: Path, frame: LocalFrame, battery_j: float) -> dict[str, object]:
-    """What the vehicle itself reported: positions, lowest energy, last landed state, armed."""
-    mlog = mavutil.mavlink_connection(str(path))
-    points, energy, landed, armed = [], [], None, None
-    while (m := mlog.recv_match(blocking=False)) is not None:
-        kind = m.get_type()
-        if kind == "GLOBAL_POSITION_INT" and m.lat != 0:
-            x, y, _ = frame.to_local(m.lat / 1e7, m.lon / 1e7)
-            points.append((x, y))
-        elif kind == "BATTERY_STATUS" and m.energy_consumed >= 0:
-            energy.append(battery_j - 100.0 * m.energy_consumed)
-        elif kind == "EXTENDED_SYS_STATE":
-            landed = m.landed_state
-        elif kind == "HEARTBEAT" and m.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID:
-            armed = bool(m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-    return {"points": points, "min_energy": min(energy), "landed": landed, "armed": armed}
-
-
-def check_records(record: Path, fleet: FleetConfig) -> dict[str, object]:
-    """The records prove the mission: every site seen, no battery under reserve, UAVs down."""
-    world = World.from_fleet(fleet)
-    frame = LocalFrame(fleet.origin.lat, fleet.origin.lon, fleet.origin.alt)
-    tracks = {v.id: tlog_track(record / f"{v.id}.tlog", frame, v.battery_j) for v in fleet.vehicles}
-    radius = fleet.rules.visit_radius_m
-    unseen = [
-        s.id
-        for s in world.task_sites
-        if not any(math.dist(p, (s.x, s.y)) <= radius for t in tracks.values() for p in t["points"])
-    ]
-    assert unseen == [], f"sites never reported within {radius} m: {unseen}"
-    for v in fleet.vehicles:
-        assert tracks[v.id]["min_energy"] > fleet.reserve_j(v), v.id
-    for v in fleet.uavs:
-        assert tracks[v.id]["landed"] == MAV_LANDED_STATE_ON_GROUND, v.id
-        assert tracks[v.id]["armed"] is False, v.id
-    # The executed record (built from 1 Hz telemetry) passes every check of the verifier:
-    # energies and the record's own energy readings (beliefs), speeds, the road, docking
-    # positions, pads, landing rules, sites and the end state.
-    executed = Plan.load(record / "executed.json")
-    exact = verify(executed, PlanningModel.from_fleet(fleet, world))
-    assert exact.ok, [str(v) for v in exact.violations]
-    summary = json.loads((record / "summary.json").read_text())
-    assert summary["executed_verified"] is True
-    assert summary["sites_visited"] == summary["sites_total"] == len(world.task_sites)
-    assert (record / "executed.png").read_bytes()[:4] == b"\x89PNG"
-    assert sorted(p.name for p in (record / "missions").iterdir())
-    return summary
 
 
 async def collect(url_port: int, topics: dict[str, list[bytes]], ready: asyncio.Event) -> None:
@@ -103,25 +48,32 @@ async def test_readme_command_flies_the_mission(tmp_path: Path, mosquitto: Mosqu
     ready = asyncio.Event()
     sub = asyncio.create_task(collect(mosquitto.port, topics, ready))
     await asyncio.wait_for(ready.wait(), 10)
-    proc = await asyncio.create_subprocess_exec(
-        sys.executable, "-m", "gcs_bridge.cli", "--fleet", str(FLEET), "--speedup", "50",
-        "--budget", "3", "--record", str(record), "--mqtt", mosquitto.url, "--quiet",
-        cwd=ROOT, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
-    )  # fmt: skip
-    try:
-        out, err = await asyncio.wait_for(proc.communicate(), 420)
-    finally:
-        if proc.returncode is None:  # timed out: stop the bridge (and with it its mock)
-            proc.terminate()
-            try:
-                await asyncio.wait_for(proc.wait(), 30)
-            except TimeoutError:
-                proc.kill()
-                await proc.wait()
+    log_path = tmp_path / "bridge.log"
+    with log_path.open("wb") as log_file:
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "gcs_bridge.cli", "--fleet", str(FLEET), "--speedup", "50",
+            "--budget", "3", "--record", str(record), "--mqtt", mosquitto.url, "--quiet",
+            cwd=ROOT, stdout=asyncio.subprocess.PIPE, stderr=log_file,
+        )  # fmt: skip
+        assert proc.stdout is not None
+        try:
+            out = await asyncio.wait_for(proc.stdout.read(), 420)
+            await asyncio.wait_for(proc.wait(), 30)
+        except TimeoutError:
+            pass
+        finally:
+            if proc.returncode is None:  # timed out: stop the bridge (and with it its mock)
+                proc.terminate()
+                try:
+                    await asyncio.wait_for(proc.wait(), 30)
+                except TimeoutError:
+                    proc.kill()
+                    await proc.wait()
     sub.cancel()
     await asyncio.gather(sub, return_exceptions=True)
+    tail = log_path.read_text(errors="replace")[-4000:]
+    assert proc.returncode == 0, f"exit {proc.returncode}; the bridge's log ends:\n{tail}"
     text = out.decode()
-    assert proc.returncode == 0, text + err.decode()[-3000:]
     last = text.strip().splitlines()[-1]
     assert last.startswith("gcs-bridge: mission complete in ") and last.endswith(f"in {record}")
     check_records(record, load_fleet(FLEET))
@@ -176,6 +128,34 @@ async def test_strict_rules_mission_is_flown_exactly(tmp_path: Path):
     outcome = await fly_in_process(STRICT, tmp_path / "run", speedup=50.0)
     assert outcome.code == 0, outcome.reason
     check_records(outcome.record, load_fleet(STRICT))
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(480)
+async def test_a_failsafe_rtl_is_reported_and_planned_around(tmp_path: Path, caplog):
+    """uav1's autopilot switches to RTL by itself mid-leg (as a GCS failsafe would): the bridge
+    reports it, commands uav1 nothing until it is down, replans from where it landed, and
+    the mission completes."""
+    fleet = load_fleet(FLEET)
+    faults = {"uav1": FaultConfig(failsafes=(Failsafe(at_s=600.0, mode="RTL"),))}
+    caplog.set_level(logging.INFO, logger="gcs_bridge.state.events")
+    outcome = await fly_in_process(FLEET, tmp_path / "run", speedup=25.0, faults=faults)
+    assert outcome.code == 0, outcome.reason
+    events = [r.getMessage() for r in caplog.records if r.name == "gcs_bridge.state.events"]
+    rtl = next(
+        i for i, e in enumerate(events) if "vehicle=uav1 old=AUTO new=RTL requested=False" in e
+    )
+    down = next(
+        i
+        for i, e in enumerate(events[rtl:], rtl)
+        if e.startswith(("dock vehicle=uav1", "landed vehicle=uav1"))
+    )
+    between = events[rtl:down]
+    assert not [e for e in between if "vehicle=uav1" in e and "requested=True" in e]
+    assert not [e for e in between if e.startswith(("upload vehicle=uav1", "takeoff vehicle=uav1"))]
+    assert any(e.startswith("statustext vehicle=uav1") and "Failsafe" in e for e in events)
+    assert any(e.startswith("replan step=") and "adopted=True" in e for e in events[down:])
+    check_records(outcome.record, fleet)
 
 
 async def test_ctrl_c_lands_and_writes_records(tmp_path: Path):

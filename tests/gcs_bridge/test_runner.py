@@ -21,7 +21,8 @@ def test_startup_lines_parse():
 
 
 def test_speedup_default(mavlink_fleet: FleetConfig):
-    """--speedup wins; else the file's mock.speedup if set; else 20 for the built-in mock."""
+    """--speedup wins; else the file's mock.speedup if set; else 20 for the built-in mock, and
+    for other vehicles none: the run learns it from their clocks."""
     opts = BridgeOptions(ROOT / "configs/fleet.yaml", mavlink_fleet, Path("r"))
     assert resolve_speedup(opts) == DEFAULT_MOCK_SPEEDUP
     assert resolve_speedup(replace(opts, speedup=7.0)) == 7.0
@@ -29,6 +30,11 @@ def test_speedup_default(mavlink_fleet: FleetConfig):
     mock.model_fields_set.add("speedup")
     set_in_file = mavlink_fleet.model_copy(update={"mock": mock})
     assert resolve_speedup(replace(opts, fleet=set_in_file)) == 3.0
+    external = mavlink_fleet.mock.model_copy(update={"enabled": False})
+    assert (
+        resolve_speedup(replace(opts, fleet=mavlink_fleet.model_copy(update={"mock": external})))
+        is None
+    )
 
 
 def test_sitl_fleet_file_points_at_sitl_ports():

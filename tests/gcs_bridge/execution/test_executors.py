@@ -12,7 +12,7 @@ import pytest
 
 from gcs_bridge.execution import ExecutionContext, UavExecutor, UgvExecutor, to_wire
 from gcs_bridge.mavlink import Vehicle, open_vehicle
-from gcs_bridge.missions.legs import MAV_CMD_NAV_LOITER_UNLIM, plan_to_missions
+from gcs_bridge.missions.legs import MAV_CMD_NAV_LOITER_UNLIM, VehicleMissions, plan_to_missions
 from gcs_bridge.publishing.mqtt import NullPublisher
 from gcs_bridge.records.executed import Sample
 from gcs_bridge.session import LiveState
@@ -361,3 +361,93 @@ async def test_single_pad_rules_keep_two_take_offs_from_one_depot_apart(
         }
         assert first_air["uav2"] - first_air["uav1"] >= 6.0
         assert not [v for v in record_report(hub, fleet) if "overlaps" in v]
+
+
+Q = (1200.0, 12700.0)  # another point on road B, 490 m from P
+
+
+async def run_rendezvous(
+    hub: LiveState,
+    vehicles: dict[str, Vehicle],
+    plan: Plan,
+    missions: dict[str, VehicleMissions],
+    **patience: float,
+) -> list[asyncio.Task[None]]:
+    """uav1's and ugv1's executors on `missions` (uav2 stays put), started."""
+    uav = UavExecutor(
+        ExecutionContext.of(hub), vehicles["uav1"], lambda v, i: None, stall_s=patience["stall_s"]
+    )
+    ugv = UgvExecutor(
+        ExecutionContext.of(hub),
+        vehicles["ugv1"],
+        lambda v, i: None,
+        patience_s=patience["patience_s"],
+    )
+    hub.plans.adopt(ActivePlan(plan, 0.0, missions, 1, frozenset(missions)))
+    return [asyncio.create_task(uav.run()), asyncio.create_task(ugv.run())]
+
+
+@pytest.mark.timeout(240)
+async def test_a_ugv_does_not_hold_for_a_uav_that_gave_up_on_it(mavlink_fleet: FleetConfig):
+    """ugv1 holds at P for uav1's landing while uav1, whose missions meet it at Q, lands there,
+    waits and gives up: the UGV hears it, leaves its hold, and the plan is marked stale, where
+    before both waited for each other for ever."""
+    fleet = mavlink_fleet
+    plan = rendezvous_plan(fleet)
+    async with live_hub(fleet) as (hub, vehicles, _mock):
+        missions = dict(plan_to_missions(plan, fleet, hub.frame, world=hub.world))
+        at_q = two_vehicle_plan(  # the same rendezvous, moved to Q
+            fleet,
+            (Breakpoint(0, *B, "move"), Breakpoint(300, *Q, "wait"), Breakpoint(600, *Q, "end")),
+            (
+                Breakpoint(0, *B, "dock", host="B"),
+                Breakpoint(100, *B, "move"),
+                Breakpoint(250, *Q, "hover"),
+                Breakpoint(300, *Q, "dock", host="ugv1"),
+                Breakpoint(600, *Q, "end", host="ugv1"),
+            ),
+            feasible=False,  # site P is never visited
+        )
+        missions["uav1"] = plan_to_missions(at_q, fleet, hub.frame, world=hub.world)["uav1"]
+        tasks = await run_rendezvous(hub, vehicles, plan, missions, stall_s=60.0, patience_s=1e6)
+        try:
+            await until_phase(hub, tasks, "ugv1", ("parked (end)",), 900.0)
+        finally:
+            for task in tasks:
+                task.cancel()
+            results = await asyncio.gather(*tasks, return_exceptions=True)
+        assert not [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
+        assert hub.rendezvous.abandoned(1, "ugv1", "uav1")
+        assert hub.plans.stale is not None and "not coming" in hub.plans.stale
+        tel = hub.telemetry.latest["uav1"]
+        assert tel.x is not None and tel.y is not None and math.dist((tel.x, tel.y), Q) < 15.0
+        assert hub.rendezvous.passed("ugv1")  # it released the hold at P
+
+
+@pytest.mark.timeout(240)
+async def test_a_ugv_gives_up_on_a_uav_that_stays_on_the_ground_elsewhere(
+    mavlink_fleet: FleetConfig,
+):
+    """ugv1 holds at P for uav1, which never leaves depot B: past the hold's release time and
+    the UGV's patience it leaves, says so, and marks the plan stale."""
+    fleet = mavlink_fleet
+    plan = rendezvous_plan(fleet)
+    async with live_hub(fleet) as (hub, vehicles, _mock):
+        missions = dict(plan_to_missions(plan, fleet, hub.frame, world=hub.world))
+        stays = two_vehicle_plan(
+            fleet, plan.vehicle("ugv1").timeline, plan.vehicle("uav2").timeline
+        )
+        missions["uav1"] = plan_to_missions(stays, fleet, hub.frame, world=hub.world)["uav1"]
+        tasks = await run_rendezvous(hub, vehicles, plan, missions, stall_s=1e6, patience_s=60.0)
+        try:
+            await until_phase(hub, tasks, "ugv1", ("parked (end)",), 1200.0)
+            left_at = hub.telemetry.now()
+        finally:
+            for task in tasks:
+                task.cancel()
+            results = await asyncio.gather(*tasks, return_exceptions=True)
+        assert not [r for r in results if not isinstance(r, asyncio.CancelledError | type(None))]
+        assert hub.rendezvous.abandoned(1, "ugv1", "uav1")
+        assert hub.plans.stale is not None and "gave up waiting for uav1" in hub.plans.stale
+        assert left_at >= 600.0 + 60.0  # not before the release time and the patience
+        assert hub.telemetry.placement("uav1").host == "B"

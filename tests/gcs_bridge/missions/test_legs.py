@@ -277,12 +277,15 @@ def test_speeds_are_ground_speeds_within_the_vehicle_max(
 def test_uav_altitudes_are_the_cruise_altitude(
     real: dict[str, VehicleMissions], fleet: FleetConfig
 ) -> None:
-    """Navigation items fly at cruise_alt_m relative to home; NAV_LAND has alt 0."""
+    """Navigation items fly at the UAV's cruise altitude relative to home, each UAV in its own
+    layer 10 m above the one before (30 m, 40 m); NAV_LAND has alt 0."""
+    assert [fleet.cruise_alt_m(v) for v in fleet.uavs] == [30.0, 40.0]
     for v in fleet.uavs:
         for leg in real[v.id]:
             for i in leg.items:
                 if i.command in NAV:
-                    assert (i.frame, i.alt) == (MAV_FRAME_GLOBAL_RELATIVE_ALT, v.cruise_alt_m)
+                    alt = fleet.cruise_alt_m(v)
+                    assert (i.frame, i.alt) == (MAV_FRAME_GLOBAL_RELATIVE_ALT, alt)
                 elif i.command == MAV_CMD_NAV_LAND:
                     assert i.alt == 0.0
 
@@ -350,3 +353,13 @@ def test_missions_module_does_not_import_pymavlink() -> None:
     code = "import sys, gcs_bridge.missions.legs; print('pymavlink' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_mission_ids_are_mavlink_common_ids() -> None:
+    """The pymavlink-free ids of `gcs_bridge.missions.items` are MAVLink common's own."""
+    from pymavlink.dialects.v20 import common
+
+    from gcs_bridge.missions import items
+
+    names = [n for n in items.__all__ if n.startswith(("MAV_CMD_", "MAV_FRAME_"))]
+    assert names and {n: getattr(items, n) for n in names} == {n: getattr(common, n) for n in names}

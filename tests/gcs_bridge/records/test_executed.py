@@ -11,7 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gcs_bridge.records.executed import ExecutedRecorder, ModeHint
-from planner.continuous.implementation import segments_of, simulate
+from planner.continuous.implementation import simulate
+from planner.continuous.segments import segments_of
 from planner.continuous.verify import ViolationKind, verify
 from planner.model.plan import Plan, TaskSitePoint
 from planner.model.problem import PlanningModel

@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from gcs_bridge.records.executed import ExecutedRecorder, ModeHint
-from planner.continuous.implementation import Simulation, segments_of, simulate
+from planner.continuous.implementation import Simulation, simulate
+from planner.continuous.segments import segments_of
 from planner.continuous.verify import ViolationKind, verify
 from planner.model.plan import Plan
 from planner.model.problem import PlanningModel

@@ -124,7 +124,7 @@ async def test_position_and_home_are_depot_b(pair: Started, vehicle_id: str):
 async def test_generated_parameters_read_back(pair: Started, vehicle_id: str):
     """BATT_CAPACITY (and every other generated parameter) reads back as generated."""
     sysid = EXPECTED[vehicle_id][0]
-    wanted = vehicle_params(pair.sitl.fleet.vehicle(vehicle_id))
+    wanted = vehicle_params(pair.sitl.fleet, pair.sitl.fleet.vehicle(vehicle_id))
 
     def params():
         conn = mav_client(pair.sitl.connections[vehicle_id])

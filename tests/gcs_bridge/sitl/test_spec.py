@@ -65,16 +65,16 @@ def test_two_vehicles_on_one_instance_are_refused(ports, names):
 
 
 def test_generated_parameters_match_the_fleet_file():
-    """BATT_CAPACITY = battery_j / 12.6 V / 3.6 (README: 287.7 kJ -> 6343 mAh); speeds, RTL."""
+    """BATT_CAPACITY = battery_j / 12.6 V / 3.6 (287.7 kJ -> 6343 mAh); speeds in cm/s, RTL."""
     fleet = load_fleet(SITL_FLEET)
     uav, ugv = fleet.vehicle("uav1"), fleet.vehicle("ugv1")
-    assert vehicle_params(uav) == {
+    assert vehicle_params(fleet, uav) == {
         "SIM_BATT_VOLTAGE": 12.6,
         "BATT_CAPACITY": 6343,
-        "WPNAV_SPEED": 1600,
+        "WPNAV_SPEED": 1000,  # max_speed_mps 10, in cm/s
         "RTL_ALT": 3000,
     }
-    assert vehicle_params(ugv) == {
+    assert vehicle_params(fleet, ugv) == {
         "SIM_BATT_VOLTAGE": 12.6,
         "BATT_CAPACITY": 551367,
         "CRUISE_SPEED": 4.5,

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from gcs_bridge.sitl.clock import ClockRate
+from gcs_bridge.state.clock import ClockRate
 
 rates = st.floats(0.1, 100.0)
 boot_offsets = st.floats(1000.0, 1e5)  # seconds since boot at the first sample
