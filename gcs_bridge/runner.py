@@ -40,7 +40,7 @@ from gcs_bridge.mavlink import (
     Vehicle,
     open_vehicle,
 )
-from gcs_bridge.missions.legs import MissionItem
+from gcs_bridge.missions.items import MissionItem
 from gcs_bridge.mockproc import MockProcess, MockStartError
 from gcs_bridge.publishing.mqtt import MqttPublisher, NullPublisher, Publisher
 from gcs_bridge.publishing.view import LiveView, ViewSources

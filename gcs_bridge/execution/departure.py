@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_bridge.execution.base import ExecutionContext
-from gcs_bridge.missions.legs import Leg, Rendezvous
+from gcs_bridge.missions.items import Leg, Rendezvous
 
 __all__ = ["CHARGE_STALL_S", "ENERGY_TOL", "HOP_RANGE_M", "POSITION_TOL_M", "DepartureGate"]
 

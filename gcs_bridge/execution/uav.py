@@ -54,13 +54,9 @@ from gcs_bridge.execution.base import (
 from gcs_bridge.execution.departure import HOP_RANGE_M, DepartureGate
 from gcs_bridge.execution.energy_gate import DIVERT_AFTER_S, EnergyGate, commanded_speed
 from gcs_bridge.mavlink import Vehicle
-from gcs_bridge.missions.legs import (
-    MAV_CMD_NAV_LOITER_UNLIM,
-    Leg,
-    Rendezvous,
-    hop_mission,
-)
-from gcs_bridge.missions.legs import MissionItem as PlannedItem
+from gcs_bridge.missions.items import MAV_CMD_NAV_LOITER_UNLIM, Leg, Rendezvous
+from gcs_bridge.missions.items import MissionItem as PlannedItem
+from gcs_bridge.missions.legs import hop_mission
 from gcs_bridge.state.pads import PAD_SLOP_S
 from vehicle_models.fleet import Depot
 

@@ -24,8 +24,8 @@ from gcs_bridge.execution.base import (
     VehicleExecutor,
 )
 from gcs_bridge.mavlink import Vehicle
-from gcs_bridge.missions.legs import Hold
-from gcs_bridge.missions.legs import MissionItem as PlannedItem
+from gcs_bridge.missions.items import Hold
+from gcs_bridge.missions.items import MissionItem as PlannedItem
 
 __all__ = ["UgvExecutor"]
 

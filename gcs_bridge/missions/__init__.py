@@ -1,14 +1,14 @@
 """Plans as MAVLink missions: a UAV's legs between dockings, a UGV's route with its holds, WPL."""
 
-from gcs_bridge.missions.legs import (
+from gcs_bridge.missions.items import (
     Hold,
     Leg,
     MissionItem,
     Rendezvous,
     VehicleMissions,
     missions_changed,
-    plan_to_missions,
 )
+from gcs_bridge.missions.legs import plan_to_missions
 from gcs_bridge.missions.wpl import from_wpl, to_wpl
 
 __all__ = [

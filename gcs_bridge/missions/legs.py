@@ -49,10 +49,8 @@ from gcs_bridge.missions.items import (
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_LOITER_TIME,
     MAV_CMD_NAV_LOITER_UNLIM,
-    MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
-    MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_MISSION,
     Hold,
@@ -60,8 +58,6 @@ from gcs_bridge.missions.items import (
     MissionItem,
     Rendezvous,
     VehicleMissions,
-    mission_digest,
-    missions_changed,
     round_param,
 )
 from planner.continuous.implementation import Simulation, simulate
@@ -72,28 +68,7 @@ from planner.model.world import World
 from vehicle_models.fleet import FleetConfig, Vehicle
 from vehicle_models.geo import LocalFrame
 
-__all__ = [
-    "MAV_CMD_DO_CHANGE_SPEED",
-    "MAV_CMD_NAV_DELAY",
-    "MAV_CMD_NAV_LAND",
-    "MAV_CMD_NAV_LOITER_TIME",
-    "MAV_CMD_NAV_LOITER_UNLIM",
-    "MAV_CMD_NAV_RETURN_TO_LAUNCH",
-    "MAV_CMD_NAV_TAKEOFF",
-    "MAV_CMD_NAV_WAYPOINT",
-    "MAV_FRAME_GLOBAL",
-    "MAV_FRAME_GLOBAL_RELATIVE_ALT",
-    "MAV_FRAME_MISSION",
-    "Hold",
-    "Leg",
-    "MissionItem",
-    "Rendezvous",
-    "VehicleMissions",
-    "hop_mission",
-    "mission_digest",
-    "missions_changed",
-    "plan_to_missions",
-]
+__all__ = ["hop_mission", "plan_to_missions"]
 
 SPEED_TYPE_GROUND = 1.0  # DO_CHANGE_SPEED param1
 MIN_SPEED_MPS = 0.5  # autopilots treat tiny speeds as "no change"; arriving early is safe

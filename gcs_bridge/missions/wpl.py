@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from gcs_bridge.missions.legs import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MissionItem
+from gcs_bridge.missions.items import MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL, MissionItem
 
 __all__ = ["HEADER", "WplFormatError", "from_wpl", "to_wpl"]
 

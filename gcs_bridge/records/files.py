@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gcs_bridge.missions.legs import MissionItem
+from gcs_bridge.missions.items import MissionItem
 from gcs_bridge.missions.wpl import Home, to_wpl
 from gcs_bridge.records.executed import ExecutedRecorder
 from gcs_bridge.records.plot import plot_plan

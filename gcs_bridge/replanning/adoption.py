@@ -14,7 +14,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from gcs_bridge.missions.legs import Hold, VehicleMissions, plan_to_missions
+from gcs_bridge.missions.items import Hold, VehicleMissions
+from gcs_bridge.missions.legs import plan_to_missions
 from gcs_bridge.session import LiveState
 from planner.continuous.implementation import Simulation, simulate
 from planner.continuous.segments import AIRBORNE_MODES, GROUND_MODES

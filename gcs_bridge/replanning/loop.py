@@ -36,7 +36,8 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import replace
 
-from gcs_bridge.missions.legs import VehicleMissions, missions_changed, plan_to_missions
+from gcs_bridge.missions.items import VehicleMissions, missions_changed
+from gcs_bridge.missions.legs import plan_to_missions
 from gcs_bridge.replanning.adoption import (
     busy,
     choose_missions,

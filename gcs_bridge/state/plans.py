@@ -12,7 +12,7 @@ import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from gcs_bridge.missions.legs import VehicleMissions
+from gcs_bridge.missions.items import VehicleMissions
 from gcs_bridge.state.waiting import Waiter
 from planner.model.plan import Plan
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from gcs_bridge.missions.legs import Hold
+from gcs_bridge.missions.items import Hold
 from gcs_bridge.state.telemetry import FleetTelemetry
 from gcs_bridge.state.waiting import Waiter
 

@@ -12,7 +12,8 @@ import pytest
 
 from gcs_bridge.execution import ExecutionContext, UavExecutor, UgvExecutor, to_wire
 from gcs_bridge.mavlink import Vehicle, open_vehicle
-from gcs_bridge.missions.legs import MAV_CMD_NAV_LOITER_UNLIM, VehicleMissions, plan_to_missions
+from gcs_bridge.missions.items import MAV_CMD_NAV_LOITER_UNLIM, VehicleMissions
+from gcs_bridge.missions.legs import plan_to_missions
 from gcs_bridge.publishing.mqtt import NullPublisher
 from gcs_bridge.records.executed import Sample
 from gcs_bridge.session import LiveState

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import pytest
 
-from gcs_bridge.missions.legs import (
+from gcs_bridge.missions.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
@@ -23,8 +23,8 @@ from gcs_bridge.missions.legs import (
     VehicleMissions,
     mission_digest,
     missions_changed,
-    plan_to_missions,
 )
+from gcs_bridge.missions.legs import plan_to_missions
 from planner.anytime.iterative import iterative_plan
 from planner.continuous.implementation import simulate
 from planner.model.plan import Breakpoint, Mode, Plan, VehiclePlan

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import math
 
-from gcs_bridge.missions.legs import (
+from gcs_bridge.missions.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LOITER_UNLIM,
     MAV_CMD_NAV_WAYPOINT,
-    plan_to_missions,
 )
+from gcs_bridge.missions.legs import plan_to_missions
 from planner.continuous.verify import verify
 from planner.model.plan import Plan, VehiclePlan
 from planner.model.problem import PlanningModel

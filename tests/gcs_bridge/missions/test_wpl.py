@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gcs_bridge.missions.legs import (
+from gcs_bridge.missions.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_LOITER_UNLIM,
@@ -17,8 +17,8 @@ from gcs_bridge.missions.legs import (
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_MISSION,
     MissionItem,
-    plan_to_missions,
 )
+from gcs_bridge.missions.legs import plan_to_missions
 from gcs_bridge.missions.wpl import HEADER, WplFormatError, from_wpl, to_wpl
 from planner.model.plan import Plan
 from tests.paths import DATA
