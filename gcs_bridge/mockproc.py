@@ -150,7 +150,7 @@ class MockProcess:
 
 
 async def terminate(proc: asyncio.subprocess.Process, grace_s: float = 10.0) -> None:
-    """SIGTERM a child (sitl-mock exits cleanly on it), SIGKILL it after `grace_s`."""
+    """SIGTERM a child (sitl-mock and SITL exit cleanly on it), SIGKILL it after `grace_s`."""
     if proc.returncode is not None:
         return
     with contextlib.suppress(ProcessLookupError):

@@ -37,6 +37,7 @@ __all__ = [
     "MissionFacts",
     "PreflightReport",
     "build_report",
+    "ekf_flag_names",
     "preflight_params",
 ]
 
@@ -236,8 +237,8 @@ def _ekf(t: Telemetry) -> Finding:
     if t.ekf_flags is None:
         return Finding(Level.WARN, "ekf", "no EKF_STATUS_REPORT yet: the estimate is unknown")
     flags = t.ekf_flags
-    lacking = _bit_names(EKF_REQUIRED & ~flags)
-    wrong = _bit_names(EKF_FORBIDDEN & flags)
+    lacking = ekf_flag_names(EKF_REQUIRED & ~flags)
+    wrong = ekf_flag_names(EKF_FORBIDDEN & flags)
     if lacking or wrong:
         parts = ([f"lacking {'|'.join(lacking)}"] if lacking else []) + (
             [f"set {'|'.join(wrong)}"] if wrong else []
@@ -472,7 +473,8 @@ def _rover_speed(params: Params, facts: MissionFacts) -> Finding:
 # Helpers --------------------------------------------------------------------------------
 
 
-def _bit_names(bits: int) -> list[str]:
+def ekf_flag_names(bits: int) -> list[str]:
+    """The EKF_STATUS_FLAGS names of `bits`, lowest bit first."""
     return [name for bit, name in sorted(_EKF_NAMES.items()) if bits & bit]
 
 

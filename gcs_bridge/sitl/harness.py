@@ -24,6 +24,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import NoReturn
 
+from gcs_bridge.mockproc import terminate
 from gcs_bridge.sitl.battery import set_remaining
 from gcs_bridge.sitl.errors import SitlConfigError, SitlExited
 from gcs_bridge.sitl.probe import measure_clock_rate, wait_ready
@@ -237,7 +238,7 @@ class SitlFleet:
     async def _shutdown(self) -> None:
         procs, self._procs = self._procs, []
         try:
-            await asyncio.gather(*(_terminate(p, self.stop_timeout_s) for p in procs))
+            await asyncio.gather(*(terminate(p, self.stop_timeout_s) for p in procs))
         finally:
             for proc in procs:  # cancelled while stopping: no instance outlives us
                 if proc.returncode is None:
@@ -246,21 +247,6 @@ class SitlFleet:
             if self._tempdir is not None:
                 shutil.rmtree(self._tempdir, ignore_errors=True)  # a few small files
                 self._tempdir = None
-
-
-async def _terminate(proc: _Process, grace_s: float) -> None:
-    """SIGTERM (SITL exits at once on it), SIGKILL after `grace_s`."""
-    if proc.returncode is not None:
-        return
-    with contextlib.suppress(ProcessLookupError):
-        proc.terminate()
-    try:
-        async with asyncio.timeout(grace_s):
-            await proc.wait()
-    except TimeoutError:
-        with contextlib.suppress(ProcessLookupError):
-            proc.kill()
-        await proc.wait()
 
 
 def _tail(log: Path, lines: int = 3) -> str:

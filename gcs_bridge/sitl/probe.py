@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from gcs_bridge.mavlink import Backoff, MavlinkCodec
+from gcs_bridge.mavlink.preflight import EKF_FORBIDDEN, EKF_REQUIRED, ekf_flag_names
 from gcs_bridge.sitl.errors import SitlNotReady
 from gcs_bridge.state.clock import ClockRate
 
@@ -40,30 +41,6 @@ __all__ = [
     "wait_ready",
 ]
 
-EKF_REQUIRED: int = (
-    M.EKF_ATTITUDE
-    | M.EKF_VELOCITY_HORIZ
-    | M.EKF_VELOCITY_VERT
-    | M.EKF_POS_HORIZ_REL
-    | M.EKF_POS_HORIZ_ABS
-    | M.EKF_POS_VERT_ABS
-    | M.EKF_PRED_POS_HORIZ_REL
-    | M.EKF_PRED_POS_HORIZ_ABS
-)
-EKF_FORBIDDEN: int = M.EKF_CONST_POS_MODE | M.EKF_UNINITIALIZED | M.EKF_GPS_GLITCHING
-_EKF_NAMES = {
-    M.EKF_ATTITUDE: "ATTITUDE",
-    M.EKF_VELOCITY_HORIZ: "VELOCITY_HORIZ",
-    M.EKF_VELOCITY_VERT: "VELOCITY_VERT",
-    M.EKF_POS_HORIZ_REL: "POS_HORIZ_REL",
-    M.EKF_POS_HORIZ_ABS: "POS_HORIZ_ABS",
-    M.EKF_POS_VERT_ABS: "POS_VERT_ABS",
-    M.EKF_PRED_POS_HORIZ_REL: "PRED_POS_HORIZ_REL",
-    M.EKF_PRED_POS_HORIZ_ABS: "PRED_POS_HORIZ_ABS",
-    M.EKF_CONST_POS_MODE: "CONST_POS_MODE",
-    M.EKF_UNINITIALIZED: "UNINITIALIZED",
-    M.EKF_GPS_GLITCHING: "GPS_GLITCHING",
-}
 # A component id the bridge does not use: ArduPilot routes by (system, component),
 # and the probe on SERIAL1 must never look like the bridge on SERIAL0.
 PROBE_SYSTEM, PROBE_COMPONENT = 255, M.MAV_COMP_ID_USER1
@@ -143,7 +120,7 @@ def _prearm_ok(msg: M.MAVLink_sys_status_message) -> bool:
 
 def _describe_ekf(state: Readiness) -> str:
     bad = state.ekf_missing
-    names = [name for bit, name in sorted(_EKF_NAMES.items()) if bad & bit]
+    names = ekf_flag_names(bad)
     detail = f" (wrong: {'|'.join(names)})" if names else ""
     return f"EKF flags {state.ekf_flags:#06x}{detail}"
 
