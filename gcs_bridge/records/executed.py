@@ -31,7 +31,14 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import replace
 
-from gcs_bridge.records.timeline import MERGE_S, Limits, ModeHint, Sample, build_timeline
+from gcs_bridge.records.timeline import (
+    MERGE_S,
+    Limits,
+    ModeHint,
+    Sample,
+    Vertical,
+    build_timeline,
+)
 from planner.continuous.segments import segments_of
 from planner.model.plan import Breakpoint, Mode, Plan, SolverRecord, TaskSitePoint, VehiclePlan
 from planner.model.world import RoadNetwork
@@ -66,8 +73,10 @@ class ExecutedRecorder:
         energy_j: float,
         mode_hint: ModeHint,
         host: str | None = None,
+        vertical: Vertical | None = None,
     ) -> None:
-        """Record a sample; raises ValueError for an unknown vehicle or an impossible hint."""
+        """Record a sample; raises ValueError for an unknown vehicle or an impossible hint.
+        `vertical`: the UAV is climbing from ("up") or descending to ("down") the ground."""
         vtype = self._types.get(vehicle_id)
         if vtype is None:
             raise ValueError(f"{vehicle_id!r} is not a fleet vehicle")
@@ -78,7 +87,7 @@ class ExecutedRecorder:
         if not all(math.isfinite(v) for v in (t, x, y, energy_j)) or t < 0.0:
             raise ValueError(f"{vehicle_id}: sample values must be finite and t >= 0")
         host = host if mode_hint == "dock" else None
-        self._samples[vehicle_id].append(Sample(t, x, y, energy_j, mode_hint, host))
+        self._samples[vehicle_id].append(Sample(t, x, y, energy_j, mode_hint, host, vertical))
 
     def add_geodetic(
         self,
@@ -193,6 +202,7 @@ class ExecutedRecorder:
             tol_m=self.position_tol_m,
             limits=self._limits(vid),
             vehicle_id=vid,
+            windows=(self.fleet.rules.landing_time_s > 0.0, self.fleet.rules.takeoff_time_s > 0.0),
         )
         first = track[0]
         e0 = first.energy_j
@@ -231,7 +241,7 @@ def _clean(samples: Sequence[Sample]) -> list[Sample]:
     out: list[Sample] = []
     for s in sorted(samples, key=lambda s: s.t):
         if s.t < MERGE_S:
-            s = Sample(0.0, s.x, s.y, s.energy_j, s.mode, s.host)
+            s = replace(s, t=0.0)
         if out and s.t - out[-1].t < MERGE_S:
             continue
         out.append(s)

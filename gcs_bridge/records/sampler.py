@@ -4,7 +4,8 @@ A sample is taken when a battery report arrives: its energy is then at least as
 fresh as the position and time it is paired with, so the record never believes
 in more energy than the battery had (the verifier's belief check, plan format).
 Samples are taken at most every `SAMPLE_EVERY_S` of mission time, and at once
-when a vehicle's mode hint or host changes.
+when a vehicle's mode hint or host changes, or a UAV starts or ends a climb from
+or a descent to the ground (EXTENDED_SYS_STATE's landed state).
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import logging
 from collections.abc import Mapping
 from typing import Any, Protocol
 
-from gcs_bridge.mavlink import BatteryState, Telemetry
+from gcs_bridge.mavlink import BatteryState, LandedState, Telemetry
 from gcs_bridge.records.executed import ExecutedRecorder
+from gcs_bridge.records.timeline import Vertical
 from gcs_bridge.state.events import Activity
 from gcs_bridge.state.placement import ModeHint, Placement, mode_hint
 from gcs_bridge.state.telemetry import FleetTelemetry
@@ -25,6 +27,8 @@ __all__ = ["SAMPLE_EVERY_S", "RecordSampler", "TelemetrySink"]
 log = logging.getLogger(__name__)
 
 SAMPLE_EVERY_S = 0.5  # executed-record samples at most this often (BATTERY_STATUS is 1 Hz)
+# EXTENDED_SYS_STATE's landed states of a climb from and a descent to the ground.
+_VERTICAL: dict[LandedState, Vertical] = {LandedState.TAKEOFF: "up", LandedState.LANDING: "down"}
 
 
 class TelemetrySink(Protocol):
@@ -49,7 +53,7 @@ class RecordSampler:
         self.activity = activity
         self.sink = sink
         self.waiter = waiter
-        self._last_sample: dict[str, tuple[float, ModeHint, str | None]] = {}
+        self._last_sample: dict[str, tuple[float, ModeHint, str | None, Vertical | None]] = {}
         self._last_battery: dict[str, BatteryState] = {}
         self._closing: set[str] = set()  # vehicles whose next battery report closes the record
 
@@ -58,15 +62,16 @@ class RecordSampler:
         kind = self.telemetry.types[vid]
         place = None if kind == "ugv" else self.telemetry.placement(vid)
         hint, host = mode_hint(kind, tel, place)
+        vertical = _VERTICAL.get(tel.landed_state) if kind == "uav" else None
         fresh = tel.battery is not self._last_battery.get(vid)
         self._last_battery[vid] = tel.battery
         last = self._last_sample.get(vid)
         energy = self._energy(vid, tel)
-        due = last is None or t - last[0] >= SAMPLE_EVERY_S or (hint, host) != last[1:]
+        due = last is None or t - last[0] >= SAMPLE_EVERY_S or (hint, host, vertical) != last[1:]
         due = due or vid in self._closing
         if fresh and due and energy is not None:
-            self.recorder.add(vid, t, x, y, energy, hint, host)
-            self._last_sample[vid] = (t, hint, host)
+            self.recorder.add(vid, t, x, y, energy, hint, host, vertical)
+            self._last_sample[vid] = (t, hint, host, vertical)
             self._closing.discard(vid)
         if due:
             self.sink.telemetry(vid, self.telemetry_json(vid, t, tel, place))

@@ -61,7 +61,10 @@ before the touch-down and ends up to a sample after the lift-off: its windows
 sit within a sample of the true ones, and its re-simulation charges at least
 as long as the vehicle did, so the measured energies stay at or under it.
 (Under single-pad rules the bridge keeps a host's windows 1.5 s further apart
-than the rules ask, for that slop.)
+than the rules ask, for that slop.) ArduCopter sits no window on the pad: its
+windows are the descent and the climb themselves, which it reports as landed
+states LANDING and TAKEOFF; those samples then belong to the stay
+(`_absorb_vertical`).
 """
 
 from __future__ import annotations
@@ -72,6 +75,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 
@@ -83,6 +87,7 @@ __all__ = ["MERGE_S", "Limits", "ModeHint", "RideAt", "Sample", "build_timeline"
 log = logging.getLogger(__name__)
 
 XY = tuple[float, float]
+Vertical = Literal["up", "down"]
 RideAt = Callable[[str, float], XY | None]  # a UGV's recorded position at a time
 
 STILL_TOL_M = 0.9  # the verifier's stationary tolerance is 1 m; keep a margin for rounding
@@ -104,6 +109,8 @@ class Sample:
     energy_j: float
     mode: ModeHint
     host: str | None = None
+    # EXTENDED_SYS_STATE said MAV_LANDED_STATE_TAKEOFF ("up") or _LANDING ("down").
+    vertical: Vertical | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,14 +147,18 @@ def build_timeline(
     tol_m: float,
     limits: Limits,
     vehicle_id: str = "",
+    windows: tuple[bool, bool] = (False, False),
 ) -> list[Breakpoint]:
     """The breakpoints of one vehicle from its cleaned samples (see the module docstring).
 
     `marks` maps sample indices to the task site they visit first; those samples
     are breakpoints and keep their measured position. Breakpoints carry no lat/lon.
+    `windows`: whether the ground rules have a landing window and a take-off window
+    (`_absorb_vertical`).
     """
     synthetic: set[int] = set()
     if vtype == "uav":
+        track = _absorb_vertical(track, windows, tol_m)
         track, marks, synthetic = _insert_touchdowns(track, marks, ugvs, ride_at, limits)
     xy = np.array([_position(s, ugvs, ride_at) for s in track], dtype=float)
     still = np.array([s.mode != "move" for s in track], dtype=bool)
@@ -168,6 +179,47 @@ def build_timeline(
 
 
 # Positions -------------------------------------------------------------------------
+
+
+def _absorb_vertical(
+    track: Sequence[Sample], windows: tuple[bool, bool], tol_m: float
+) -> list[Sample]:
+    """A descent that ends in a touch-down, and a climb that starts from the ground, belong
+    to the ground stay when the rules have landing and take-off windows.
+
+    The rules' `landing_time_s` / `takeoff_time_s` (and their energies) are the time and
+    energy of coming down to the pad and climbing from it, measured on the airframe
+    (`benchmarks/bench_sitl_phases.py`). An autopilot that says so (ArduCopter:
+    MAV_LANDED_STATE_LANDING from the start of LAND, MAV_LANDED_STATE_TAKEOFF until
+    NAV_TAKEOFF's altitude) descends and climbs in the air, over the pad: recording those
+    samples as air would price the phase twice, once as a hover at Pe_a(0) and once as the
+    window. So the samples of a descent directly before a ground sample, and of a climb
+    directly after one, take that ground sample's mode and host, when they stand within
+    `tol_m` of it. The stay then starts up to a sample after the descent began (a battery
+    report is needed) and ends at the first sample in cruise flight; the model charges
+    nothing in its windows and the UAV draws 0 W there, so the measured energies (the
+    descent spends) stay at or under the re-simulated ones.
+    """
+    landing, takeoff = windows
+    out = list(track)
+    for i in range(1, len(out)):
+        prev, s = out[i - 1], out[i]
+        if takeoff and s.vertical == "up" and _joins(s, prev, tol_m):
+            out[i] = replace(s, mode=prev.mode, host=prev.host)
+    for i in range(len(out) - 2, -1, -1):
+        s, nxt = out[i], out[i + 1]
+        if landing and s.vertical == "down" and _joins(s, nxt, tol_m):
+            out[i] = replace(s, mode=nxt.mode, host=nxt.host)
+    return out
+
+
+def _joins(air: Sample, ground: Sample, tol_m: float) -> bool:
+    """An air sample standing over a ground sample (within `tol_m`) joins its stay."""
+    return (
+        air.mode in ("move", "hover")
+        and ground.mode in ("landed", "dock")
+        and math.dist((air.x, air.y), (ground.x, ground.y)) <= tol_m
+    )
 
 
 def _position(s: Sample, ugvs: frozenset[str], ride_at: RideAt) -> XY:

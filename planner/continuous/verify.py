@@ -38,6 +38,10 @@ __all__ = ["VerificationReport", "Violation", "ViolationKind", "verify"]
 
 SPEED_TOL_M = 0.01  # a move may overshoot max speed by 1 cm over the segment
 STATIONARY_TOL_M = 1.0
+# A UGV holding its place under a docked UAV moves a few metres (ArduRover's NAV_LOITER_UNLIM
+# settles onto its point and keeps within LOIT_RADIUS, 2 m): the UAV is still on its pad,
+# well inside the dock radius. Driving on is more than this.
+RIDE_TOL_M = 10.0
 TIME_TOL_S = 0.5
 BELIEF_REL, BELIEF_ABS_J = 0.01, 1.0  # plan-format: beliefs may exceed by 1 % (+1 J)
 _QUAD_SEGS = 16
@@ -411,14 +415,14 @@ def _check_rides(ctx: _Context) -> Iterator[Violation]:
     ArduPilot SITL cannot carry a copter: one that landed on a rover stays on the ground
     where it landed when the rover drives on. A docked span (a run of dock segments on
     one UGV, or the rest on it after the UAV's end) in which the UGV travels more than
-    the stationary tolerance is a ride.
+    `RIDE_TOL_M` is a ride.
     """
     if ctx.sim.rules.ugv_carries_uavs:
         return
     for vid in ctx.sim.uav_specs:
         for host, t0, t1 in ctx.sim.dock_spans(vid):
             moved = ctx.sim.distance_between(host, t0, t1)
-            if moved > STATIONARY_TOL_M:
+            if moved > RIDE_TOL_M:
                 drives = (s for s in ctx.sim.segments(host) if s.t0 < t1 and s.t1 > t0)
                 start = next((max(t0, s.t0) for s in drives if s.distance > 0.0), t0)
                 msg = f"docked on {host} from t={t0:.1f}s while it drives {moved:.1f} m"

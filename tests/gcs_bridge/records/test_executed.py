@@ -22,6 +22,11 @@ from vehicle_models.fleet import FleetConfig, load_fleet
 from vehicle_models.geo import LocalFrame
 
 TOL_M = 5.0
+# What a record's own timeline can break (the rest is about the whole fleet and its sites).
+TIMELINE_KINDS = {
+    ViolationKind.ENERGY, ViolationKind.BELIEF, ViolationKind.SPEED, ViolationKind.STATIONARY,
+    ViolationKind.LANDING, ViolationKind.DOCK_POSITION,
+}  # fmt: skip
 Track = list[tuple[float, float, float, ModeHint]]
 
 
@@ -245,3 +250,58 @@ def test_verifier_sees_no_speed_or_stationary_violation_in_a_noisy_record(
     report = verify(rec.to_plan(), PlanningModel.from_fleet(tiny, World.from_fleet(tiny)))
     bad = report.kinds() & {ViolationKind.SPEED, ViolationKind.STATIONARY, ViolationKind.TIMES}
     assert not bad, [str(v) for v in report.violations if v.kind in bad]
+
+
+def _with_windows(fleet: FleetConfig) -> FleetConfig:
+    rules = fleet.rules.model_copy(
+        update={"landing_time_s": 35.0, "landing_energy_j": 8500.0,
+                "takeoff_time_s": 15.0, "takeoff_energy_j": 3500.0}
+    )  # fmt: skip
+    return fleet.model_copy(update={"rules": rules})
+
+
+def _sitl_landing(rec: ExecutedRecorder) -> None:
+    """uav1 as ArduCopter reports it: over depot D it descends in LAND for 36 s (landed state
+    LANDING, at hover power), charges from 35 s after touch-down (the bridge's ledger), climbs
+    15 s in NAV_TAKEOFF (TAKEOFF) and flies east."""
+    e, hover = 200_000.0, 241.0
+    for k in range(36):
+        rec.add("uav1", float(k), 100.0, 100.0, e - hover * k, "hover", vertical="down")
+    e -= hover * 36
+    for k in range(36, 336):
+        rec.add("uav1", float(k), 100.0, 100.0, e + 300.0 * max(0, k - 71), "dock", "D")
+    e += 300.0 * (335 - 71)
+    for k in range(336, 351):
+        rec.add("uav1", float(k), 100.0, 100.0, e - hover * (k - 335), "hover", vertical="up")
+    e -= hover * 15
+    for k in range(351, 411):
+        rec.add("uav1", float(k), 100.0 + 15.0 * (k - 350), 100.0, e - 250.0 * (k - 350), "move")
+
+
+def test_a_descent_and_a_climb_are_the_stays_windows_under_ground_rules(
+    tiny: FleetConfig,
+) -> None:
+    """With landing and take-off windows, the stay runs from the first descending sample to
+    the first sample in cruise flight, and the record verifies: the windows are the vertical
+    phases, not an extra hover before and after them (which breaks the energy beliefs)."""
+    fleet = _with_windows(tiny)
+    rec = recorder(fleet)
+    _sitl_landing(rec)
+    executed = rec.to_plan()
+    timeline = executed.vehicle("uav1").timeline
+    assert (timeline[0].t, timeline[0].mode, timeline[0].host) == (0.0, "dock", "D")
+    assert timeline[1].mode == "move" and timeline[1].t >= 350.0  # the climb is in the stay
+    model = PlanningModel.from_fleet(fleet, World.from_fleet(fleet))
+    assert not verify(executed, model).kinds() & TIMELINE_KINDS  # (one UAV: no coverage)
+    blind = recorder(fleet)  # the same flight without the landed states: the phases are hovers
+    for s in rec.samples("uav1"):
+        blind.add("uav1", s.t, s.x, s.y, s.energy_j, s.mode, s.host)
+    assert ViolationKind.BELIEF in verify(blind.to_plan(), model).kinds()
+
+
+def test_without_ground_rules_a_descent_is_flight(tiny: FleetConfig) -> None:
+    """The paper's model lands in no time: a descent is a hover, the stay starts at touch-down."""
+    rec = recorder(tiny)
+    _sitl_landing(rec)
+    modes = [(bp.t, bp.mode) for bp in rec.to_plan().vehicle("uav1").timeline]
+    assert modes[0] == (0.0, "hover") and (35.0, "dock") in modes  # at the last air sample

@@ -114,9 +114,10 @@ def test_rest_after_the_end_keeps_the_ugv_parked() -> None:
     assert K.RIDE not in _verify({**plan, "uav1": ends_early, "ugv1": ugv}, carries=True).kinds()
 
 
-@pytest.mark.parametrize(("creep_m", "ok"), [(0.5, True), (3.0, False)])
-def test_the_stationary_tolerance_applies(creep_m: float, ok: bool) -> None:
-    """A UGV creeping 0.5 m under a docked UAV is parked; 3 m is a ride (the tolerance is 1 m)."""
+@pytest.mark.parametrize(("creep_m", "ok"), [(0.5, True), (5.0, True), (12.0, False)])
+def test_a_ugv_holding_its_place_is_parked(creep_m: float, ok: bool) -> None:
+    """A UGV settling 5 m under a docked UAV (a rover holding a loiter point) is parked; 12 m
+    is a ride (the tolerance is RIDE_TOL_M, 10 m)."""
     plan = _parked_dock()
     ugv = plan["ugv1"]
     creeping = replace(
