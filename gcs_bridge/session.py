@@ -112,7 +112,12 @@ class LiveState:
             return
         fresh = before is None or tel.battery is not before.battery
         speed = tel.ground_speed_mps or 0.0
-        moving = self.telemetry.airborne(vid) if self.telemetry.types[vid] == "uav" else True
+        if self.telemetry.types[vid] == "uav":
+            moving = self.telemetry.airborne(vid)
+        else:  # a UGV's battery also pays a docked UAV's charge (Eq. 22): not its own power
+            tm = self.telemetry
+            uavs = [u for u in tm.latest if tm.types.get(u) == "uav"]
+            moving = not any(tm.placement(u).host == vid for u in uavs)
         battery = tel.battery.energy_j if fresh else None
         self.energy.observe(vid, t, speed, moving, battery)
 

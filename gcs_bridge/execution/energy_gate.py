@@ -3,8 +3,8 @@
 The plan promised an arrival energy at the paper's power and the planned speed;
 the airframe may draw more and fly slower. At every snapshot in flight the gate
 forecasts what the battery will hold at the end of the uploaded mission: the
-distance left along its remaining waypoints, flown at the speed it actually
-makes (never above the one commanded), at the model's power for that speed
+distance left along its remaining waypoints, flown at the commanded speed (or
+the slower one it has been seen to reach), at the model's power for that speed
 times the vehicle's measured power factor (`EnergyWatch`), plus the landing the
 rules charge. When the forecast falls below the vehicle's reserve, the UAV asks
 for a plan that fits (the leg's plan is stale); if none is adopted within
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs_bridge.mavlink import Telemetry
-from gcs_bridge.missions.legs import MissionItem as PlannedItem
+from gcs_bridge.missions.items import MissionItem as PlannedItem
 from gcs_bridge.state.energy import EnergyWatch
 from planner.model.problem import PlanningModel
 from vehicle_models.fleet import Depot
@@ -31,7 +31,7 @@ from vehicle_models.geo import LocalFrame
 __all__ = ["DIVERT_AFTER_S", "EnergyGate", "Forecast", "commanded_speed"]
 
 DIVERT_AFTER_S = 60.0  # vehicle seconds a UAV short of energy waits for a plan before diverting
-MIN_FORECAST_MPS = 1.0  # slower than this (hovering, climbing) the speed says nothing
+MIN_FORECAST_MPS = 1.0  # a forecast never assumes a crawl slower than this
 XY = tuple[float, float]
 
 
@@ -96,22 +96,26 @@ class EnergyGate:
             return None
         path = [(tel.x, tel.y), *self._waypoints(items, tel.mission_current)]
         distance = sum(math.dist(a, b) for a, b in itertools.pairwise(path))
-        return self.flying(energy_j, distance, tel, commanded_speed(items, tel.mission_current))
+        return self.flying(energy_j, distance, commanded_speed(items, tel.mission_current))
 
-    def flying(
-        self, energy_j: float, distance_m: float, tel: Telemetry, commanded: float | None
-    ) -> Forecast:
-        """The energy after `distance_m` more, at the speed it makes and its measured power."""
+    def flying(self, energy_j: float, distance_m: float, commanded: float | None) -> Forecast:
+        """The energy after `distance_m` more, at the speed it will make and its measured power.
+
+        The speed is the commanded one (else the model's top speed), capped by the fastest the
+        vehicle has been seen to reach (`EnergyWatch.correction`), never the ground speed of
+        this instant: right after a take-off, a turn or a speed change a copter is slow for
+        seconds, and a forecast from that would see the battery empty long before it is.
+        """
         agent = self.model.uav(self.uav)
-        speed = tel.ground_speed_mps or 0.0
-        if speed < MIN_FORECAST_MPS:
-            speed = commanded if commanded is not None else agent.max_speed_mps
-        if commanded is not None:
-            speed = min(speed, commanded)
+        speed = commanded if commanded is not None else agent.max_speed_mps
+        correction = self.watch.correction(self.uav)
+        if correction is not None and correction.max_speed_mps is not None:
+            speed = min(speed, correction.max_speed_mps)
+        speed = max(speed, MIN_FORECAST_MPS)
         power = self.watch.power_factor(self.uav) * agent.spec.power.power_w(speed)
         rules = self.model.rules
         landing = rules.landing_energy_j + agent.spec.power.hover_w() * rules.landing_time_s
-        arrival = energy_j - power * distance_m / max(speed, MIN_FORECAST_MPS) - landing
+        arrival = energy_j - power * distance_m / speed - landing
         return Forecast(arrival, distance_m, speed, power)
 
     def short(self, forecast: Forecast | None) -> bool:
@@ -127,7 +131,7 @@ class EnergyGate:
             if not depot.charges_uavs:
                 continue
             d = math.dist(here, (depot.x, depot.y))
-            if self.flying(energy_j, d, tel, None).arrival_j <= 0.0:
+            if self.flying(energy_j, d, None).arrival_j <= 0.0:
                 continue
             if best is None or d < best[0]:
                 best = (d, depot)

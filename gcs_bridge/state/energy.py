@@ -92,7 +92,8 @@ class EnergyWatch:
         moving: bool,
         battery_j: float | None = None,
     ) -> None:
-        """One snapshot at mission time `t`; `moving`: it flies or drives (not on a pad);
+        """One snapshot at mission time `t`; `moving`: it flies or drives on its own power (not
+        on a pad; a UGV with no UAV docked on it, whose charge its battery pays);
         `battery_j`: the energy of a battery report new with this snapshot, else None."""
         track = self._tracks[vehicle_id]
         if track.speeds is not None and moving:

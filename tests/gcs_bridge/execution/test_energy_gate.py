@@ -1,4 +1,5 @@
-"""The in-flight energy forecast: the distance left, at the speed flown and the power measured."""
+"""The in-flight energy forecast: the distance left, at the speed it will make and the power
+measured."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from gcs_bridge.execution.energy_gate import EnergyGate, commanded_speed
-from gcs_bridge.missions.legs import (
+from gcs_bridge.missions.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_TAKEOFF,
@@ -44,7 +45,7 @@ def gate(watch: EnergyWatch | None = None, reserve_j: float = 0.0) -> EnergyGate
     return EnergyGate("uav1", MODEL, watch or EnergyWatch(MODEL), FRAME, reserve_j)
 
 
-def test_the_forecast_flies_the_waypoints_left_at_the_speed_made() -> None:
+def test_the_forecast_flies_the_waypoints_left_at_the_commanded_speed() -> None:
     """From the first waypoint's start, 6 km remain; at 16 m/s and the model's power that
     costs Pe_a(16) * 375 s, and the landing costs the rules' landing energy."""
     snap = replace(tel("uav1", *B, air=True), ground_speed_mps=16.0, mission_current=2)
@@ -56,21 +57,31 @@ def test_the_forecast_flies_the_waypoints_left_at_the_speed_made() -> None:
 
 
 def test_a_slower_vehicle_and_a_measured_factor_cost_more() -> None:
-    """Flying 10 m/s at 1.85 times the model's power (a stock SITL quad) leaves less."""
+    """Told 16 m/s, flying 10 m/s at 1.85 times the model's power (a stock SITL quad) for
+    two minutes: the forecast flies the rest at 10 m/s and that power, and leaves less."""
     watch = EnergyWatch(MODEL)
+    watch.commanded("uav1", 16.0)
     power = 1.85 * MODEL.uav("uav1").spec.power.power_w(10.0)
     e = 250_000.0
-    for t in range(60):
+    for t in range(120):
         watch.observe("uav1", float(t), 10.0, True, e)
         e -= power
-    slow = replace(tel("uav1", *B, air=True), ground_speed_mps=10.0, mission_current=2)
-    fast = replace(slow, ground_speed_mps=16.0)
+    snap = replace(tel("uav1", *B, air=True), ground_speed_mps=10.0, mission_current=2)
     measured, modelled = (
-        gate(watch).forecast(slow, 200_000.0, LEG),
-        gate().forecast(fast, 200_000.0, LEG),
+        gate(watch).forecast(snap, 200_000.0, LEG),
+        gate().forecast(snap, 200_000.0, LEG),
     )
     assert measured is not None and modelled is not None
+    assert measured.speed_mps == pytest.approx(10.0, rel=0.01) and modelled.speed_mps == 16.0
     assert measured.arrival_j < modelled.arrival_j
+
+
+def test_a_copter_still_speeding_up_is_forecast_at_its_commanded_speed() -> None:
+    """Just after a take-off a copter makes 1.2 m/s for a few seconds: the forecast is not the
+    6 km flown at 1.2 m/s (an hour and a half of power) but at the 16 m/s it was told."""
+    slow = replace(tel("uav1", *B, air=True), ground_speed_mps=1.2, mission_current=2)
+    fast = replace(slow, ground_speed_mps=16.0)
+    assert gate().forecast(slow, 200_000.0, LEG) == gate().forecast(fast, 200_000.0, LEG)
 
 
 def test_short_is_below_the_reserve_and_the_nearest_reachable_pad_is_chosen() -> None:
