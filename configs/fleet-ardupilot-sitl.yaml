@@ -1,18 +1,27 @@
-# arl-corridor flown by ArduPilot SITL instead of the built-in mock: the same
-# world and fleet as configs/fleet.yaml, with every vehicle's MAVLink
-# connection pointing at a SITL instance's first serial port (SERIAL0, TCP).
-# Start the instances first (from an ardupilot checkout), e.g.
+# arl-corridor flown by ArduPilot 4.5.7 SITL instead of the built-in mock: the same world
+# and fleet as configs/fleet.yaml, every vehicle's MAVLink connection pointing at a SITL
+# instance's first serial port (SERIAL0, TCP; instance i listens on 5760 + 10 i). Start the
+# instances, then the bridge (it learns SITL's speedup from the vehicles' own clocks):
 #
-#   sim_vehicle.py -v ArduCopter -I0 --sysid 1 -l 39.6206916,-76.6882373,0,0 --no-mavproxy
-#   sim_vehicle.py -v ArduCopter -I1 --sysid 2 -l 39.6206916,-76.6882373,0,0 --no-mavproxy
-#   sim_vehicle.py -v Rover      -I2 --sysid 3 -l 39.6206916,-76.6882373,0,0 --no-mavproxy
+#   gcs-bridge sitl --fleet configs/fleet-ardupilot-sitl.yaml [--speedup 5]
+#   gcs-bridge --fleet configs/fleet-ardupilot-sitl.yaml
 #
-# (instance i listens on tcp:5760 + 10 i; the location is depot B, where all three
-# start), then run `gcs-bridge --fleet configs/fleet-ardupilot-sitl.yaml`.
-# Set each UAV's BATT_CAPACITY to match battery_j (287.7 kJ at 22.2 V is 3600 mAh)
-# so the bridge's energy readings agree with the plan's.
-# Units: metres, seconds, joules. Positions are local ENU (x east, y north)
-# relative to `origin`.
+# `gcs-bridge sitl` runs one SITL per vehicle (ArduCopter for a UAV, ArduRover for the UGV)
+# with home at its start (depot B), its system id, and BATT_CAPACITY set from battery_j at
+# SITL's fixed 12.6 V pack (287.7 kJ: 6343 mAh), so BATTERY_STATUS counts down battery_j.
+# What SITL does differently from the paper's model, and what this file says about it
+# (measured with `python benchmarks/bench_sitl_phases.py`):
+# - the copters fly 10 m/s at 1.85x the paper's power (max_speed_mps, power_factor);
+# - a climb to the cruise layer (30 m, 40 m) takes up to 18 s, a landing from it up to 42 s
+#   (ArduCopter's WPNAV_SPEED_UP 2.5 m/s, WPNAV_SPEED_DN 1.5 m/s, LAND_SPEED 0.5 m/s below
+#   10 m): the rules' take-off and landing windows and energies;
+# - the SITL rover draws 138 W at 4.4 m/s and 0.5 W standing (BATTERY_STATUS), 0.055x the
+#   paper's UGV (2.5 kW moving, 200 W idle): its power_factor;
+# - SITL's pack never charges: the bridge integrates the charge curve on a charging pad and
+#   sets the autopilot's state of charge before take-off (charge_source: bridge);
+# - a SITL rover cannot carry a copter (two simulations do not touch): ugv_carries_uavs false,
+#   so copters land on a parked rover, charge there, and take off before it drives on.
+# Units: metres, seconds, joules. Positions are local ENU (x east, y north) relative to `origin`.
 scenario: arl-corridor
 origin: {lat: 39.5, lon: -76.7, alt: 0.0}
 map: {x_min: 0, x_max: 20000, y_min: 0, y_max: 20000}
@@ -35,15 +44,20 @@ depots:
   - {id: C, x: 17490, y: 1510}
 
 vehicles:
-  - {id: uav1, type: uav, start: B, battery_j: 287700, max_speed_mps: 16,
-     connection: "tcp:127.0.0.1:5760", system_id: 1}
-  - {id: uav2, type: uav, start: B, battery_j: 287700, max_speed_mps: 16,
-     connection: "tcp:127.0.0.1:5770", system_id: 2}
+  - {id: uav1, type: uav, start: B, battery_j: 287700, max_speed_mps: 10,
+     power_factor: 1.85, charge_source: bridge, connection: "tcp:127.0.0.1:5760", system_id: 1}
+  - {id: uav2, type: uav, start: B, battery_j: 287700, max_speed_mps: 10,
+     power_factor: 1.85, charge_source: bridge, connection: "tcp:127.0.0.1:5770", system_id: 2}
   - {id: ugv1, type: ugv, start: B, battery_j: 25010000, max_speed_mps: 4.5, pads: 2,
-     connection: "tcp:127.0.0.1:5780", system_id: 3}
+     power_factor: 0.055, connection: "tcp:127.0.0.1:5780", system_id: 3}
 
 rules:
   off_pad_landing: true
+  ugv_carries_uavs: false
+  takeoff_time_s: 18
+  takeoff_energy_j: 6500
+  landing_time_s: 42
+  landing_energy_j: 15000
   dock_radius_m: 30
   visit_radius_m: 50
   road_tolerance_m: 10
