@@ -55,6 +55,13 @@ class GreedyUav:
     charging: bool = False
     on_ground: bool = False  # the last step was spent on the ground
     steps: list[UavStep] = field(default_factory=list)
+    # On the ground, `level` is what is left after the take-off a flight would pay; this is
+    # the level on the pad, what charging starts from (None in the air).
+    pad_level: int | None = None
+
+    @property
+    def charge_from(self) -> int:
+        return self.level if self.pad_level is None else self.pad_level
 
 
 @dataclass(slots=True)
@@ -240,7 +247,7 @@ def uav_choice(step: Step, u: GreedyUav, paths: Paths, need: Need) -> _Choice:
 def _keep_charging(step: Step, u: GreedyUav) -> _Choice | None:
     """Keep charging until the battery is full (the charging table stops gaining)."""
     lv = step.system.uav_levels[u.id]
-    if u.charging and lv.charged(u.level) > u.level:
+    if u.charging and lv.charged(u.charge_from) > u.charge_from:
         if u.host is not None:
             return step.dock_on(u.host)
         if u.node in step.charging_depots:
@@ -302,8 +309,9 @@ def _recharge(step: Step, u: GreedyUav, need: Need, spare: int) -> _Choice | Non
     """Recharge: on a UGV standing here, or where one will be, else on a charging depot."""
     s, k = step.system, step.k
     lv = s.uav_levels[u.id]
-    if not lv.charged(u.level) > u.level:
-        return None
+    if not lv.charged(u.charge_from) > u.charge_from:
+        return None  # full: charging more buys nothing (on a UGV that cannot carry it, it
+        # would only hold the UGV parked, step after step)
     if u.node in step.charging_depots:
         return UavAction.STAY, u.node, None
     for g in step.ugvs:

@@ -343,7 +343,9 @@ class _Pass:
         on_pad_level = u.level
         if u.on_ground and lv.takeoff_cost:
             u.level -= lv.takeoff_cost
+            u.pad_level = on_pad_level
         action, nxt, host = uav_choice(step, u, self.paths[u.id], self.need_for(u.id))
+        u.pad_level = None
         if on_ground(s, UavStep(u.node, u.level, action, host)):
             u.level = on_pad_level
         elif u.level < lv.reserve:

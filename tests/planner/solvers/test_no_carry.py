@@ -235,3 +235,14 @@ def test_shrinking_horizon_under_the_rule():
     result = shrinking_horizon(problem, [GreedySolver(), SortieSolver()], step_s=300, budget_s=2.0)
     _ok(result.executed, problem)
     assert set(verify(result.executed, problem.model).visit_times) >= {s.id for s in problem.sites}
+
+
+def test_a_full_uav_with_nothing_it_can_afford_does_not_hold_its_ugv() -> None:
+    """The stock-quad SITL fleet (10 m/s at 1.85x the paper's power, take-off and landing
+    windows, no rides) with the live planner's reserve: a UAV charged full on the rover
+    that can afford no site must not keep "recharging" on it, which holds a rover that
+    cannot carry it parked step after step until the horizon runs out."""
+    path = ROOT / "configs" / "fleet-ardupilot-sitl.yaml"
+    problem = PlanningProblem.from_fleet(parse_fleet(yaml.safe_load(path.read_text()), str(path)),
+                                         reserve_fraction=0.17)  # fmt: skip
+    assert construct_candidates(build_sampled_system(problem))  # InfeasibleError before
