@@ -205,7 +205,7 @@ def main() -> int:
     ap.add_argument("--frame", nargs="+", default=["quad", "paper"], choices=["quad", "paper"])
     ap.add_argument("--speedup", type=float, default=8.0)
     ap.add_argument("--speed", type=float, default=16.0, help="commanded cruise speed, m/s")
-    ap.add_argument("--out", type=Path, default=Path("benchmarks/out/sitl-phases.json"))
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/sitl-phases.json"))
     args = ap.parse_args()
     if find_ardupilot() is None:
         print("ArduPilot SITL not found: set GCS_BRIDGE_ARDUPILOT", file=sys.stderr)
