@@ -213,7 +213,8 @@ class Vehicle(_Model):
         "telemetry (the mock, a smart battery); `bridge`, the ground station, which "
         "integrates the charge curve while it stands on a charging pad and sets the "
         "autopilot's state of charge before take-off (MAV_CMD_BATTERY_RESET), for "
-        "autopilots whose battery never rises on a pad (ArduPilot SITL).",
+        "autopilots whose battery never rises on a pad (ArduPilot SITL); what such a charge "
+        "costs a UGV is then debited from the UGV's reported energy too.",
     )
 
     @model_validator(mode="after")

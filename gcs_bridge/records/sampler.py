@@ -77,9 +77,14 @@ class RecordSampler:
             self.sink.telemetry(vid, self.telemetry_json(vid, t, tel, place))
 
     def _energy(self, vid: str, tel: Telemetry) -> float | None:
-        """What the vehicle reports, or what the bridge has charged it to on a pad."""
-        believed = self.telemetry.ledger.energy_j(vid)
-        return tel.battery.energy_j if believed is None else believed
+        """What the vehicle reports, or what the bridge has charged it to on a pad (a UGV's,
+        less what it paid for those charges)."""
+        ledger = self.telemetry.ledger
+        believed = ledger.energy_j(vid)
+        if believed is not None:
+            return believed
+        e = tel.battery.energy_j
+        return None if e is None else e - ledger.delivered_j(vid)
 
     def telemetry_json(
         self, vid: str, t: float, tel: Telemetry, place: Placement | None

@@ -10,6 +10,10 @@ faster than the rules' charging speed limit. Before the UAV takes off, its
 executor sets the autopilot's state of charge to that energy
 (MAV_CMD_BATTERY_RESET), so telemetry, failsafes and plan agree again.
 
+A charge the autopilots do not see is not seen by the UGV's battery either (SITL's
+rover pays nothing for it): the energy the bridge charges a UAV on a UGV, times the
+rules' `ugv_charge_efficiency` (Eq. 22), is debited from that UGV's reported energy.
+
 Written by `FleetTelemetry` (touch-down, take-off, every snapshot); read through
 `FleetTelemetry.energy_j`, so the planner and the executors see one energy.
 """
@@ -40,6 +44,7 @@ class ChargeLedger:
         self.model = model
         self.bridge_charged = bridge_charged
         self._on_pad: dict[str, OnPad] = {}
+        self._delivered: dict[str, float] = {}  # per UGV: what it has paid for those charges
 
     def touched_down(self, uav: str, host: str | None, t: float, energy_j: float) -> None:
         """`uav` is on the ground at mission time `t` with `energy_j` (its telemetry's)."""
@@ -61,8 +66,16 @@ class ChargeLedger:
         for uav, pad in self._on_pad.items():
             start = max(pad.at_s, pad.since_s + self.model.rules.landing_time_s)
             if t > start and self._charges(pad.host, ugv_speed_mps):
+                before = pad.energy_j
                 pad.energy_j = self.model.uav(uav).spec.charged(pad.energy_j, t - start)
+                if pad.host in ugv_speed_mps:
+                    paid = (pad.energy_j - before) * self.model.rules.ugv_charge_efficiency
+                    self._delivered[pad.host] = self._delivered.get(pad.host, 0.0) + paid
             pad.at_s = max(pad.at_s, t)
+
+    def delivered_j(self, ugv: str) -> float:
+        """What UGV `ugv` has paid, by the model, for the charges the bridge accounts for."""
+        return self._delivered.get(ugv, 0.0)
 
     def energy_j(self, uav: str) -> float | None:
         """The believed energy of a bridge-charged UAV on a pad; None if the bridge does not

@@ -70,7 +70,8 @@ class _Track:
     moving_s: float = 0.0
     commanded_mps: float | None = None
     slow_s: float = 0.0  # seconds flown under SLOW_SHARE of the commanded speed
-    fastest_slow_mps: float = 0.0  # the fastest such flight
+    fastest_mps: float = 0.0  # the fastest stretch flown while commanded a speed
+    top_commanded_mps: float = 0.0  # the fastest speed it was commanded
 
 
 class EnergyWatch:
@@ -116,9 +117,12 @@ class EnergyWatch:
 
     @staticmethod
     def _speed(track: _Track, v: float, dt: float) -> None:
-        if track.commanded_mps is not None and v < SLOW_SHARE * track.commanded_mps:
+        if track.commanded_mps is None:
+            return
+        track.fastest_mps = max(track.fastest_mps, v)
+        track.top_commanded_mps = max(track.top_commanded_mps, track.commanded_mps)
+        if v < SLOW_SHARE * track.commanded_mps:
             track.slow_s += dt
-            track.fastest_slow_mps = max(track.fastest_slow_mps, v)
 
     def power_factor(self, vehicle_id: str) -> float:
         """For forecasts in flight: the measured factor once `FORECAST_S` of flight say it,
@@ -137,7 +141,10 @@ class EnergyWatch:
         factor = min(high, max(low, track.measured_j / track.modelled_j))
         if abs(factor - 1.0) <= DEADBAND:
             factor = 1.0
-        reach = track.fastest_slow_mps if track.slow_s >= MIN_FLIGHT_S / 2 else None
+        # Slow stretches (speeding up, turning, a headwind) say nothing of the top speed while
+        # it reaches the commanded speed elsewhere: only a vehicle that never does is capped.
+        never = track.fastest_mps < SLOW_SHARE * track.top_commanded_mps
+        reach = track.fastest_mps if never and track.slow_s >= MIN_FLIGHT_S / 2 else None
         if factor == 1.0 and reach is None:
             return None
         return Correction(factor, reach, track.moving_s)

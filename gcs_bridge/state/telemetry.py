@@ -106,12 +106,13 @@ class FleetTelemetry:
 
     def energy_j(self, vehicle_id: str) -> float:
         """The vehicle's energy: what it reports, or, on a pad whose charge the bridge
-        accounts for (`ChargeLedger`), what the bridge has charged it to."""
+        accounts for (`ChargeLedger`), what the bridge has charged it to; a UGV's, less what
+        it paid for those charges."""
         believed = self.ledger.energy_j(vehicle_id)
         if believed is not None:
             return believed
         e = self.latest[vehicle_id].battery.energy_j
-        return -math.inf if e is None else e
+        return -math.inf if e is None else e - self.ledger.delivered_j(vehicle_id)
 
     # The autopilot's own decisions ------------------------------------------------------------
 

@@ -79,3 +79,18 @@ def test_telemetry_reports_the_believed_energy_on_a_pad(strict: FleetConfig) -> 
     assert telemetry.system_state().vehicle("uav1").energy_j == telemetry.energy_j("uav1")
     telemetry.took_off("uav1")
     assert telemetry.energy_j("uav1") == 1000.0
+
+
+def test_the_ugv_pays_for_a_charge_the_bridge_accounts_for(strict: FleetConfig) -> None:
+    """A UAV charged on ugv1 by the bridge's account: ugv1's believed energy is what it
+    reports less the UAV's gain times the rules' charging efficiency (Eq. 22), which SITL's
+    rover battery never shows."""
+    model = PlanningModel.from_fleet(strict)
+    ledger = ChargeLedger(model, frozenset({"uav1"}))
+    ledger.touched_down("uav1", "ugv1", 0.0, 80_000.0)
+    ledger.advance(model.rules.landing_time_s, {"ugv1": 0.0})
+    ledger.advance(model.rules.landing_time_s + 300.0, {"ugv1": 0.0})
+    gained = (ledger.energy_j("uav1") or 0.0) - 80_000.0
+    assert gained > 0.0
+    assert ledger.delivered_j("ugv1") == pytest.approx(gained * model.rules.ugv_charge_efficiency)
+    assert model.rules.ugv_charge_efficiency != 1.0  # the efficiency is applied, not assumed

@@ -89,3 +89,13 @@ def test_forecasts_never_count_on_a_thriftier_airframe() -> None:
     fly(watch, "uav2", 30.0, 16.0, 2.0)
     assert watch.power_factor("uav1") == 1.0
     assert watch.power_factor("uav2") == pytest.approx(2.0)
+
+
+def test_slow_stretches_of_a_vehicle_that_reaches_its_speed_cap_nothing() -> None:
+    """Told 16 m/s, a copter flies 15 m/s for two minutes of speeding up and turning and
+    16 m/s the rest of the time (ArduCopter SITL's paper frame): its top speed stays 16."""
+    watch = EnergyWatch(MODEL)
+    watch.commanded("uav1", 16.0)
+    fly(watch, "uav1", 120.0, 15.0, 1.0)
+    fly(watch, "uav1", 300.0, 16.0, 1.0, start=200.0)
+    assert watch.correction("uav1") is None
