@@ -146,6 +146,19 @@ class DepartureGate:
         self.ctx.plans.request_replan(why, stale=True)
         return True
 
+    def already_aboard(self, leg: Leg) -> bool:
+        """The leg is a hop onto the UGV the UAV already stands on: nothing to fly.
+
+        The plan hops a UAV that it has land beside a UGV onto it (a `landed` -> `dock`
+        transfer); a UAV that came down on the UGV itself, because the UGV was parked when
+        it arrived, would take off from the UGV only to land on it again.
+        """
+        if leg.lands_on is None or self.ctx.telemetry.placement(self.uav).host != leg.lands_on:
+            return False
+        frame = self.ctx.frame
+        points = [frame.to_local(i.lat, i.lon) for i in leg.items if _has_location(i.command)]
+        return bool(points) and all(self._dist(x, y) <= HOP_RANGE_M for x, y, _ in points)
+
     def hop_target(self, leg: Leg) -> Rendezvous | None:
         """The rendezvous of a leg from the ground off-pad to a UGV close by (a hop), or None."""
         r = leg.rendezvous
@@ -158,3 +171,8 @@ class DepartureGate:
         if u.x is None or u.y is None or self._dist(u.x, u.y) > HOP_RANGE_M:
             return False
         return self.ctx.rendezvous.parked_for_landing(r.ugv, self.uav)
+
+
+def _has_location(command: int) -> bool:
+    cmd = mavlink.enums["MAV_CMD"].get(command)
+    return cmd is not None and bool(cmd.has_location)

@@ -122,6 +122,11 @@ class UavExecutor(VehicleExecutor):
                 log.warning("%s: plan has leg %d in the air; waiting", self.id, leg.index)
                 self.legs.pop(0)
                 continue
+            if self._departure.already_aboard(leg):
+                log.info("%s: already on %s; leg %d (a hop onto it) is not flown",
+                         self.id, leg.lands_on, leg.index)  # fmt: skip
+                self.legs.pop(0)
+                continue
             if not await self._depart(leg):
                 continue
             flown = await self._fly(leg)
