@@ -20,6 +20,9 @@ chunks joined, into `StatusText` (`status_texts()`, `collect_status_texts()`). H
 autopilot = MAV_AUTOPILOT_INVALID (a gimbal, a companion computer, another
 ground station) are passed on but do not count as the vehicle being alive and
 do not choose its flavour.
+
+One module, over 500 lines: the link is one state machine (connect, heartbeat,
+rates, receive, reconnect with backoff) whose parts share its state.
 """
 
 from __future__ import annotations

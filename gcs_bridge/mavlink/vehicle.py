@@ -18,6 +18,9 @@ autopilot's reason), CommandTimeout or LinkLost. `arm`, `set_mode` and
 `start_mission` also take `attempts` and `backoff`: a vehicle that is not ready
 yet says "no" (ArduCopter refuses to arm for several seconds after boot, "Arm:
 Need Position Estimate"), and is asked again before the refusal is raised.
+
+One module, over 500 lines: one client class, one short method per MAVLink
+operation an executor needs.
 """
 
 from __future__ import annotations

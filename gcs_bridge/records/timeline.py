@@ -65,6 +65,9 @@ than the rules ask, for that slop.) ArduCopter sits no window on the pad: its
 windows are the descent and the climb themselves, which it reports as landed
 states LANDING and TAKEOFF; those samples then belong to the stay
 (`_absorb_vertical`).
+
+One module, over 500 lines: the rules above are one algorithm whose steps
+rely on each other's guarantees (a quarter of the module is this docstring).
 """
 
 from __future__ import annotations

@@ -65,9 +65,13 @@ def fit(state: LiveState, plan: Plan, lag_s: float) -> dict[str, Fit]:
             out[v.id] = Fit(good, reason="" if good else f"{v.id} flies {d:.0f} m off the plan")
             continue
         host = state.telemetry.placement(v.id).host
+        first = sim.segment_at(v.id, 0.0)
+        # A plan that sends a grounded UAV off at t = 0 opens with the flight: it starts the
+        # UAV where it stands, on whatever it stands on.
+        at_once = first is not None and first.mode in AIRBORNE_MODES
         if not planned_air and sim.host_at(v.id, lag) == host:
             out[v.id] = Fit(True)
-        elif sim.host_at(v.id, 0.0) == host and math.dist(here, at_0) <= AIR_TOL_M:
+        elif (at_once or sim.host_at(v.id, 0.0) == host) and math.dist(here, at_0) <= AIR_TOL_M:
             out[v.id] = Fit(True, from_plan_start=True)
         else:
             out[v.id] = Fit(False, reason=f"{v.id} is on the ground, not where planned")

@@ -109,3 +109,37 @@ def test_an_incumbent_flying_a_uav_from_a_ugv_it_never_boarded_is_stale(
     hub.telemetry.hosts["uav2"] = "ugv1"  # had it boarded, the late take-off is the gates' business
     hub.telemetry.latest["uav2"] = tel("uav2", *p)
     assert stale_hosts(hub, plan, 350.0) is None
+
+
+def test_a_uav_the_plan_sends_off_at_once_fits_from_the_plan_start(mavlink_fleet: FleetConfig):
+    """uav1 stands charged on depot B and the new plan has it take off at t = 0 (its timeline
+    opens with the flight, no ground segment): adopted 60 s after the request it is still
+    on B, where the plan starts it, so the plan fits from its start; before, its host at
+    t = 0 read as none and every such plan was refused ("on the ground, not where planned")."""
+    from gcs_bridge.publishing.mqtt import NullPublisher
+    from gcs_bridge.replanning.adoption import fit
+    from gcs_bridge.session import LiveState
+    from planner.model.plan import Breakpoint, Plan, VehiclePlan
+    from planner.model.world import World
+    from vehicle_models.geo import LocalFrame
+
+    b, p = (1010.0, 13400.0), (1360.0, 12250.0)
+    ugv = VehiclePlan("ugv1", "ugv", 25e6, (Breakpoint(0, *b, "wait"), Breakpoint(300, *b, "end")))
+    off = (
+        Breakpoint(0, *b, "move"),
+        Breakpoint(200, *p, "move"),
+        Breakpoint(300, *b, "end", host="B"),
+    )
+    stays = (Breakpoint(0, *b, "dock", host="B"), Breakpoint(300, *b, "end", host="B"))
+    uavs = (
+        VehiclePlan("uav1", "uav", 287_700.0, off),
+        VehiclePlan("uav2", "uav", 287_700.0, stays),
+    )
+    plan = Plan("arl-corridor", 39.5, -76.7, (), (*uavs, ugv), 300.0, None)
+    frame = LocalFrame(mavlink_fleet.origin.lat, mavlink_fleet.origin.lon, 0.0)
+    hub = LiveState(mavlink_fleet, World.from_fleet(mavlink_fleet), frame, 1.0, NullPublisher())
+    hub.telemetry.latest = {v: tel(v, *b) for v in ("uav1", "uav2", "ugv1")}
+    hub.telemetry.hosts = {"uav1": "B", "uav2": "B"}
+    fits = fit(hub, plan, 60.0)
+    assert fits["uav1"].ok and fits["uav1"].from_plan_start, fits["uav1"].reason
+    assert fits["uav2"].ok and not fits["uav2"].from_plan_start
