@@ -13,6 +13,9 @@ radius it stands on the ground off-pad and no longer charges.
 Energy per step is exact for the piecewise-constant motion the world models:
 a leg that ends inside a step is charged Pe(v) up to the arrival instant and
 Pe(0) (hover, or the UGV's idle draw) after it.
+
+One module, over 500 lines: every vehicle's motion, energy and docking is
+advanced by the same step, which must see them all.
 """
 
 from __future__ import annotations

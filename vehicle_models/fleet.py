@@ -5,6 +5,9 @@ the same description of the vehicles and the world they move in: the planner
 and the bridge read it, and so does the mock autopilot, which may only depend
 on `vehicle_models`. Loading validates everything once; a broken file raises
 `FleetConfigError` with one line naming the field and the problem.
+
+One module, over 500 lines: the whole schema, each field with the description
+that `docs/fleet-file.md` is generated from.
 """
 
 from __future__ import annotations
